@@ -1,0 +1,28 @@
+"""Plant models: continuous transfer functions with dead time and their exact sampled form."""
+
+from gluedose.plants._discrete import DiscretePlant, discretise, plant_advance, plant_output
+from gluedose.plants._model import (
+    PAPER_DEAD_TIME,
+    PAPER_DEN,
+    PAPER_NUM,
+    PAPER_PRINTED_A,
+    PAPER_PRINTED_B,
+    LinearModel,
+    paper_plant,
+)
+from gluedose.plants._plant import Plant
+
+__all__ = [
+    "PAPER_DEAD_TIME",
+    "PAPER_DEN",
+    "PAPER_NUM",
+    "PAPER_PRINTED_A",
+    "PAPER_PRINTED_B",
+    "DiscretePlant",
+    "LinearModel",
+    "Plant",
+    "discretise",
+    "paper_plant",
+    "plant_advance",
+    "plant_output",
+]
