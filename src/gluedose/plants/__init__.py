@@ -1,5 +1,6 @@
 """Plant models: continuous transfer functions with dead time and their exact sampled form."""
 
+from gluedose.plants._actuator import actuator_limit
 from gluedose.plants._discrete import DiscretePlant, discretise, plant_advance, plant_output
 from gluedose.plants._model import (
     PAPER_DEAD_TIME,
@@ -21,6 +22,7 @@ __all__ = [
     "DiscretePlant",
     "LinearModel",
     "Plant",
+    "actuator_limit",
     "discretise",
     "paper_plant",
     "plant_advance",

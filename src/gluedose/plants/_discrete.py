@@ -121,7 +121,7 @@ def discretise(model: LinearModel, dt: float) -> DiscretePlant:
     # Whole samples and fraction; a delay within 1e-9 h of a whole number is taken as whole so
     # that 3.73 s at 10 ms gives D = 373, θ = 0 despite binary rounding.
     ratio = model.dead_time / h
-    d = int(math.floor(ratio + 1e-9))
+    d = math.floor(ratio + 1e-9)
     theta = max(0.0, (ratio - d) * h)
     if theta < 1e-9 * h:
         theta = 0.0

@@ -1,0 +1,1 @@
+"""Command line: thin argparse wrappers over library calls."""

@@ -1,0 +1,117 @@
+"""The metrics.json record of one controller (shared/DESIGN.md §5)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from gluedose.metrics._integral import iae, ise, itae, saturation_fraction, total_variation
+from gluedose.metrics._step import classify, iae_lower_bound, late_error, servo_step_metrics
+from gluedose.simulation._result import SimulationResult
+
+METRIC_KEYS = (
+    "iae", "ise", "itae", "overshoot_pct", "settling_time", "peak_abs_u", "tv_u",
+    "saturation_fraction", "late_error", "verdict", "diverged_at", "iae_lower_bound", "parameters",
+)
+"""Keys of the dict :func:`compute_metrics` returns, in the order they are written."""
+
+_RUN_KEYS = ("iae", "ise", "itae", "peak_abs_u", "tv_u", "saturation_fraction", "late_error")
+
+
+def _samples_that_ran(result: SimulationResult) -> tuple[np.ndarray, ...]:
+    """``(t, r_clean, y, u, u_applied)``; for a diverged run only its leading finite samples."""
+    cols = tuple(np.asarray(c, dtype=float)
+                 for c in (result.t, result.r_clean, result.y, result.u, result.u_applied))
+    if not result.diverged:
+        return cols  # non-finite values here are a malformed run: the metric functions reject them
+    finite = np.logical_and.reduce([np.isfinite(c) for c in cols])
+    n = int(np.argmin(finite)) if not finite.all() else finite.size
+    return tuple(c[:n] for c in cols)
+
+
+def _plain(value: Any) -> Any:
+    """Turn numpy scalars and arrays (also nested in mappings and sequences) into Python values."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def compute_metrics(result: SimulationResult,
+                    servo: SimulationResult | None = None) -> dict[str, Any]:
+    """Metrics of one run, as the plain dict written to metrics.json.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        The main run (with disturbance and noise). Errors are taken against ``r_clean`` and the
+        true output ``y``; effort measures use the controller output ``u`` (`peak_abs_u`, `tv_u`)
+        and the applied input ``u_applied`` (`saturation_fraction`).
+    servo : SimulationResult, optional
+        The same scenario without disturbance and noise, for `overshoot_pct` and
+        `settling_time` (worst edge, 2 % band). Without it, or if it diverged, both are NaN.
+
+    Returns
+    -------
+    dict
+        Exactly the keys of :data:`METRIC_KEYS`; every value is a Python ``float``, ``str``,
+        ``None`` or (``parameters``) a dict of plain values. NaN stands for "not available"
+        (no servo run, never settled, too few samples); the JSON writer maps it to null.
+
+    Notes
+    -----
+    A diverged run (``result.diverged_at`` set) is reported over the samples that ran: the arrays
+    stop where the engine stopped, and samples from the first non-finite value on are dropped.
+    With fewer than two such samples the run measures are NaN. `iae_lower_bound` is
+    Σ|Δr|·dead_time over the edges of ``result.r_clean`` as stored, each clipped to the run time
+    left after it (:func:`iae_lower_bound` with ``dt=result.dt``). For a complete run whose last
+    edge is at least one dead time before the end that is exactly Σ|Δr|·dead_time of the planned
+    reference; for a diverged run it counts only the edges reached before the stop, so it stays a
+    bound on the IAE reported for it but is smaller than the planned run's bound.
+
+    Raises
+    ------
+    InvalidSignalError
+        If a run that did not diverge holds non-finite samples or non-uniform times.
+    """
+    t, r, y, u, u_applied = _samples_that_ran(result)
+    if t.size >= 2:
+        e = r - y
+        run: dict[str, float] = {
+            "iae": iae(t, e),
+            "ise": ise(t, e),
+            "itae": itae(t, e),
+            "peak_abs_u": float(np.max(np.abs(u))),
+            "tv_u": total_variation(u),
+            "saturation_fraction": saturation_fraction(u_applied, result.u_min, result.u_max),
+            "late_error": late_error(t, r, y),
+        }
+    else:
+        run = dict.fromkeys(_RUN_KEYS, math.nan)
+    if servo is None or servo.diverged:
+        overshoot = settling = math.nan
+    else:
+        step = servo_step_metrics(servo.t, servo.r_clean, servo.y, band=0.02)
+        overshoot, settling = step.overshoot_pct, step.settling_time
+    diverged_at = None if result.diverged_at is None else float(result.diverged_at)
+    out = {
+        **run,
+        "overshoot_pct": float(overshoot),
+        "settling_time": float(settling),
+        "verdict": classify(t, r, y, diverged_at=diverged_at),
+        "diverged_at": diverged_at,
+        "iae_lower_bound": (
+            iae_lower_bound(result.r_clean, result.dead_time, dt=result.dt)
+            if len(result.r_clean) else 0.0
+        ),
+        "parameters": _plain(dict(result.parameters)),
+    }
+    return {k: out[k] for k in METRIC_KEYS}

@@ -1,0 +1,17 @@
+"""Signals of a scenario: reference (desired glue flow) and input-equivalent disturbance."""
+
+from gluedose.signals._signals import (
+    disturbance_signal,
+    held_noise,
+    measurement_noise,
+    reference_signal,
+    rng_for,
+)
+
+__all__ = [
+    "disturbance_signal",
+    "held_noise",
+    "measurement_noise",
+    "reference_signal",
+    "rng_for",
+]

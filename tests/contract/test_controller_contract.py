@@ -1,0 +1,36 @@
+"""Every registered controller kind obeys the protocol (shared/DESIGN.md §3)."""
+
+import pytest
+
+from gluedose.checks import check_controller
+from gluedose.controllers import DesignContext, controller_kinds, make_controller
+from gluedose.plants import paper_plant
+
+KINDS = sorted(controller_kinds())
+CONTEXTS = {
+    "plant-scale": DesignContext(
+        model=paper_plant(), dt=0.01, u_min=-15.0, u_max=35.0, time_scale=80.0
+    ),
+    "paper-scale": DesignContext(
+        model=paper_plant(), dt=0.001, time_scale=2.0, plant_kind="paper-approx"
+    ),
+}
+
+
+@pytest.mark.parametrize("context", sorted(CONTEXTS))
+@pytest.mark.parametrize("kind", KINDS)
+def test_contract(kind, context):
+    ctx = CONTEXTS[context]
+    check_controller(lambda: make_controller(kind, {}, ctx), uses_applied_input=kind != "constant")
+
+
+def test_builtin_kinds_are_registered():
+    assert {"constant", "pi-simc", "pid-simc", "smith-pi"} <= set(KINDS)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_unknown_parameter_is_rejected(kind):
+    from gluedose.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="setpiont"):
+        make_controller(kind, {"setpiont": 1.0})
