@@ -67,7 +67,8 @@ def test_total_variation_of_a_known_sequence():
 
 
 def test_saturation_fraction_counts_samples_on_either_limit():
-    # 35 and −15 are the plant-scale pump limits; 35 + 1e-12 is a clip with rounding, 35 − 1e-6 is not
+    # −15 and 35 are the plant-scale pump limits;
+    # 35 + 1e-12 is a clip with rounding, 35 − 1e-6 is not on the limit
     u = [-15.0, -15.0, 0.0, 35.0, 35.0 + 1e-12, 35.0 - 1e-6, 10.0, 34.0]
     assert saturation_fraction(u, -15.0, 35.0) == 4 / 8
 

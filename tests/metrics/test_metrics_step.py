@@ -92,7 +92,8 @@ def test_lower_bound_holds_for_an_output_that_stays_put_for_one_dead_time():
     dt, m = 0.01, 373
     r = square(5, 8000)
     y = np.r_[np.zeros(m), r[:-m]]
-    assert iae(np.arange(r.size) * dt, r - y) == pytest.approx(iae_lower_bound(r, m * dt), rel=1e-12)
+    bound = iae_lower_bound(r, m * dt)
+    assert iae(np.arange(r.size) * dt, r - y) == pytest.approx(bound, rel=1e-12)
 
 
 def test_lower_bound_rejects_a_negative_dead_time():
@@ -117,7 +118,8 @@ def test_second_order_overshoot_is_the_textbook_value(zeta, direction):
     wn = 1.0
     wd = wn * math.sqrt(1 - zeta**2)
     t = np.arange(round(30 / wn / DT)) * DT
-    step = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + zeta / math.sqrt(1 - zeta**2) * np.sin(wd * t))
+    c = zeta / math.sqrt(1 - zeta**2)
+    step = 1 - np.exp(-zeta * wn * t) * (np.cos(wd * t) + c * np.sin(wd * t))
     # an upward step 0 → 2 and a downward step 2 → 0 (from y0 = 2), scaled by 2
     r, y0 = (2.0, 0.0) if direction > 0 else (0.0, 2.0)
     y = y0 + 2.0 * direction * step
@@ -152,7 +154,8 @@ def test_one_unsettled_edge_makes_the_worst_settling_time_nan():
     r = square(2, 100)
     y = np.r_[np.full(100, 10.0), np.full(100, 5.0)]  # the second level stays halfway
     m = servo_step_metrics(np.arange(200) * 0.1, r, y, y0=10.0)
-    assert len(m.edges) == 1 and math.isnan(m.settling_time)
+    assert len(m.edges) == 1
+    assert math.isnan(m.settling_time)
     m = servo_step_metrics(np.arange(200) * 0.1, r, y)
     assert m.edges[0].settling_time == 0.0
     assert math.isnan(m.settling_time)
@@ -160,7 +163,9 @@ def test_one_unsettled_edge_makes_the_worst_settling_time_nan():
 
 def test_no_edge_gives_nan_measures():
     m = servo_step_metrics([0.0, 1.0, 2.0], [0.0, 0.0, 0.0], [0.1, 0.0, 0.0])
-    assert m.edges == () and math.isnan(m.overshoot_pct) and math.isnan(m.settling_time)
+    assert m.edges == ()
+    assert math.isnan(m.overshoot_pct)
+    assert math.isnan(m.settling_time)
 
 
 @pytest.mark.parametrize("band", [0.0, -0.02, math.nan, math.inf])

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from itertools import pairwise
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal
 
 import numpy as np
 
@@ -33,7 +33,8 @@ LIMIT_CYCLE_MIN_SIGN_CHANGES = 3
 """Sign changes of the late error that, with a large enough swing, make a ``limit-cycle``."""
 
 
-class Edge(NamedTuple):
+@dataclass(frozen=True, slots=True)
+class Edge:
     """A change of the clean reference at sample `index`, from `before` to `after`."""
 
     index: int
@@ -104,7 +105,7 @@ def reference_edges(r_clean: Any, y0: float = 0.0) -> list[Edge]:
     Returns
     -------
     list of Edge
-        ``(index, before, after)`` for each change, in time order.
+        Sample index, value before and value after of each change, in time order.
 
     Raises
     ------
@@ -113,8 +114,8 @@ def reference_edges(r_clean: Any, y0: float = 0.0) -> list[Edge]:
 
     Examples
     --------
-    >>> [tuple(e) for e in reference_edges([10.0, 10.0, 0.0, 0.0, 10.0])]
-    [(0, 0.0, 10.0), (2, 10.0, 0.0), (4, 0.0, 10.0)]
+    >>> reference_edges([10.0, 10.0, 0.0])
+    [Edge(index=0, before=0.0, after=10.0), Edge(index=2, before=10.0, after=0.0)]
     """
     r = signal("r_clean", r_clean)
     start = finite_signal("y0", y0)

@@ -45,6 +45,32 @@ def _plain(value: Any) -> Any:
     return value
 
 
+def _verdict(t: np.ndarray, r: np.ndarray, y: np.ndarray, diverged_at: float | None,
+             servo: SimulationResult | None) -> str:
+    """Verdict of a run: divergence and limit cycles from the main run, settling from the servo.
+
+    A mid-level disturbance step (plant-scale: +5 at t = 200 s) is a rejection task scored by
+    IAE and `late_error`, not a sign of instability, so whether the loop *settles* is judged on
+    the clean servo run when there is one:
+
+    * ``diverged``: the main run (or the servo run) was stopped as diverged;
+    * ``limit-cycle``: either run oscillates in its last level (rule of :func:`classify`);
+    * ``stable``: the servo run settles within the tolerance of :func:`classify` in the late
+      window of every level (the main run, when no servo run is given);
+    * ``not-settled``: otherwise.
+    """
+    main = classify(t, r, y, diverged_at=diverged_at)
+    if main == "diverged" or servo is None:
+        return str(main)
+    if servo.diverged:
+        return "diverged"
+    st, sr, sy, _, _ = _samples_that_ran(servo)
+    clean = classify(st, sr, sy)
+    if "limit-cycle" in (main, clean):
+        return "limit-cycle"
+    return str(clean)
+
+
 def compute_metrics(result: SimulationResult,
                     servo: SimulationResult | None = None) -> dict[str, Any]:
     """Metrics of one run, as the plain dict written to metrics.json.
@@ -102,11 +128,13 @@ def compute_metrics(result: SimulationResult,
         step = servo_step_metrics(servo.t, servo.r_clean, servo.y, band=0.02)
         overshoot, settling = step.overshoot_pct, step.settling_time
     diverged_at = None if result.diverged_at is None else float(result.diverged_at)
+    if diverged_at is None and servo is not None and servo.diverged_at is not None:
+        diverged_at = float(servo.diverged_at)
     out = {
         **run,
         "overshoot_pct": float(overshoot),
         "settling_time": float(settling),
-        "verdict": classify(t, r, y, diverged_at=diverged_at),
+        "verdict": _verdict(t, r, y, diverged_at, servo),
         "diverged_at": diverged_at,
         "iae_lower_bound": (
             iae_lower_bound(result.r_clean, result.dead_time, dt=result.dt)

@@ -1,0 +1,223 @@
+"""Batch engine: N scenarios × T steps in compiled loops, on all cores (threads, GIL released).
+
+Each scenario has its own controller parameters, plant (gain, time constants, dead time),
+actuator limits, disturbance and noise. The loop runs exactly the kernels the scalar objects
+run (controller update kernels through :func:`controller_update`, :func:`plant_advance`,
+:func:`plant_output`, :func:`actuator_limit`) in the order of the scalar engine
+(:mod:`gluedose.simulation._engine`), so both paths give the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gluedose._kernel import kernel
+from gluedose.controllers import ControllerSpec, build_spec
+from gluedose.controllers._dispatch import controller_update, kernel_id
+from gluedose.errors import ConfigError
+from gluedose.plants import actuator_limit, discretise, plant_advance, plant_output
+from gluedose.simulation._engine import U_BOUND, design_context, scenario_signals
+from gluedose.simulation._result import SimulationResult
+from gluedose.simulation._scenario import Scenario
+
+
+@kernel
+def closed_loop(
+    kid: int,
+    p: np.ndarray,
+    x: np.ndarray,
+    pp: np.ndarray,
+    xp: np.ndarray,
+    r: np.ndarray,
+    d: np.ndarray,
+    noise: np.ndarray,
+    u_min: float,
+    u_max: float,
+    du_max: float,
+    y_bound: float,
+    y_out: np.ndarray,
+    u_out: np.ndarray,
+    ua_out: np.ndarray,
+) -> tuple[int, int]:
+    """One closed loop (same sample order as the scalar engine).
+
+    Returns ``(samples, status)``: status 0 ran to the end, 1 u failed at sample ``samples``,
+    2 y failed after sample ``samples − 1`` (the bounds of the scalar engine).
+    """
+    n = r.size
+    y = plant_output(pp, xp)
+    ua = 0.0
+    for k in range(n):
+        y_out[k] = y
+        u = controller_update(kid, p, x, y + noise[k], r[k])
+        if not (math.isfinite(u) and abs(u) <= U_BOUND):
+            return k, 1
+        ua = actuator_limit(u, ua, u_min, u_max, du_max)
+        x[0] = ua  # track(u_applied): the shared slot of gluedose.controllers._protocol
+        u_out[k] = u
+        ua_out[k] = ua
+        plant_advance(pp, xp, ua + d[k])
+        y = plant_output(pp, xp)
+        if not (math.isfinite(y) and abs(y) <= y_bound):
+            return k + 1, 2
+    return n, 0
+
+
+@kernel
+def closed_loop_rows(
+    kid: int,
+    p: np.ndarray,
+    x: np.ndarray,
+    pp: np.ndarray,
+    xp: np.ndarray,
+    r: np.ndarray,
+    d: np.ndarray,
+    noise: np.ndarray,
+    lim: np.ndarray,
+    y_out: np.ndarray,
+    u_out: np.ndarray,
+    ua_out: np.ndarray,
+    stop: np.ndarray,
+    diverged: np.ndarray,
+) -> None:
+    """:func:`closed_loop` for every row; ``lim`` rows are (u_min, u_max, du_max, y_bound)."""
+    for i in range(p.shape[0]):
+        s, dv = closed_loop(
+            kid, p[i], x[i], pp[i], xp[i], r[i], d[i], noise[i],
+            lim[i, 0], lim[i, 1], lim[i, 2], lim[i, 3], y_out[i], u_out[i], ua_out[i],
+        )  # fmt: skip
+        stop[i] = s
+        diverged[i] = dv
+
+
+@dataclass(frozen=True, slots=True)
+class BatchCase:
+    """One scenario of a batch and the controller it runs."""
+
+    scenario: Scenario
+    kind: str
+    params: Mapping[str, Any]
+
+
+def _stack(rows: Sequence[np.ndarray]) -> np.ndarray:
+    width = max(r.size for r in rows)
+    out = np.zeros((len(rows), width))
+    for i, row in enumerate(rows):
+        out[i, : row.size] = row
+    return out
+
+
+def _spec(case: BatchCase, servo: bool) -> tuple[Scenario, ControllerSpec]:
+    sc = case.scenario.without_disturbance_and_noise() if servo else case.scenario
+    kind = case.kind or sc.controller.kind
+    if kind is None:
+        raise ConfigError(f"{sc.source}: no controller kind")
+    merged = dict(sc.controller.params) if kind == sc.controller.kind else {}
+    merged.update(case.params)
+    return sc, build_spec(kind, merged, design_context(sc))
+
+
+def run_chunk(cases: Sequence[BatchCase], servo: bool = False) -> list[SimulationResult]:
+    """Run ``cases`` (same kind, same number of steps) in one compiled call."""
+    built = [_spec(c, servo) for c in cases]
+    kids = {kernel_id(spec.update) for _, spec in built}
+    steps = {sc.run.steps for sc, _ in built}
+    if len(kids) != 1 or len(steps) != 1:
+        raise ConfigError("a batch chunk needs one controller kernel and one run length")
+    (kid,), (n,) = kids, steps
+    plants = [discretise(sc.simulated_model, sc.run.dt) for sc, _ in built]
+    sigs = [scenario_signals(sc) for sc, _ in built]
+    p = _stack([spec.params for _, spec in built])
+    x = _stack([spec.initial_state for _, spec in built])
+    pp = _stack([pl.params for pl in plants])
+    xp = _stack([pl.initial_state() for pl in plants])
+    r = np.vstack([s.r for s in sigs])
+    d = np.vstack([s.d for s in sigs])
+    noise = np.vstack([s.noise for s in sigs])
+    lim = np.array(
+        [
+            [
+                sc.actuator.u_min,
+                sc.actuator.u_max,
+                math.inf if sc.actuator.rate_max is None else sc.actuator.rate_max * sc.run.dt,
+                s.y_bound,
+            ]
+            for (sc, _), s in zip(built, sigs, strict=True)
+        ]
+    )
+    m = len(built)
+    y_out, u_out, ua_out = np.zeros((m, n)), np.zeros((m, n)), np.zeros((m, n))
+    stop = np.zeros(m, dtype=np.int64)
+    diverged = np.zeros(m, dtype=np.int64)
+    closed_loop_rows(kid, p, x, pp, xp, r, d, noise, lim, y_out, u_out, ua_out, stop, diverged)
+    results = []
+    for i, ((sc, spec), sig) in enumerate(zip(built, sigs, strict=True)):
+        s = slice(0, int(stop[i]))
+        results.append(
+            SimulationResult(
+                t=sig.t[s],
+                r=sig.r[s],
+                r_clean=sig.r_clean[s],
+                y=y_out[i, s],
+                y_meas=y_out[i, s] + sig.noise[s],
+                u=u_out[i, s],
+                u_applied=ua_out[i, s],
+                d=sig.d[s],
+                kind=spec.kind,
+                parameters=dict(spec.parameters),
+                diverged_at=_diverged_time(sig.t, int(stop[i]), int(diverged[i])),
+                u_min=sc.actuator.u_min,
+                u_max=sc.actuator.u_max,
+                dead_time=sc.simulated_model.dead_time,
+                scenario_name=sc.name,
+                dt=sc.run.dt,
+                steps_planned=n,
+            )
+        )
+    return results
+
+
+def _diverged_time(t: np.ndarray, stop: int, status: int) -> float | None:
+    """Time of divergence with the scalar engine's convention (see :func:`closed_loop`)."""
+    if status == 0:
+        return None
+    return float(t[stop]) if status == 1 else float(t[stop - 1])
+
+
+def simulate_batch(
+    cases: Sequence[BatchCase],
+    *,
+    servo: bool = False,
+    chunk_size: int = 16,
+    workers: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> list[SimulationResult]:
+    """Run every case; chunks of equal kind and length go to a thread pool (all cores).
+
+    Parameters
+    ----------
+    cases : sequence of BatchCase
+    servo : bool
+        Run the clean servo variants instead.
+    chunk_size : int
+        Scenarios per compiled call.
+    workers : int, optional
+        Threads (default: ``os.cpu_count()``).
+    progress : callable, optional
+        Called with the number of scenarios finished.
+    """
+    chunks = [cases[i : i + chunk_size] for i in range(0, len(cases), chunk_size)]
+    out: list[SimulationResult] = []
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        for res in pool.map(lambda c: run_chunk(c, servo), chunks):
+            out.extend(res)
+            if progress is not None:
+                progress(len(res))
+    return out
