@@ -53,3 +53,17 @@ def prepare_out_dir(path: str | Path) -> Path:
     if not out.is_dir():
         raise ConfigError(f"--out {str(path)!r}: not a folder")
     return out
+
+
+def write_csv_rows(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write dict rows as CSV (columns in first-seen order; None/NaN as empty)."""
+    import csv
+
+    cols: list[str] = []
+    for row in rows:
+        cols.extend(k for k in row if k not in cols)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+        for row in rows:
+            w.writerow({k: "" if jsonable(row.get(k)) is None else row.get(k) for k in cols})

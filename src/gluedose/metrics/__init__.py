@@ -16,6 +16,7 @@ from gluedose.metrics._step import (
     classify,
     iae_lower_bound,
     late_error,
+    level_end_error_pct,
     reference_edges,
     servo_step_metrics,
 )
@@ -36,6 +37,7 @@ __all__ = [
     "ise",
     "itae",
     "late_error",
+    "level_end_error_pct",
     "reference_edges",
     "saturation_fraction",
     "servo_step_metrics",

@@ -311,6 +311,32 @@ def late_error(t: Any, r_clean: Any, y: Any, fraction: float = 0.3) -> float:
     )
 
 
+def level_end_error_pct(t: Any, r_clean: Any, y: Any, y0: float = 0.0) -> float:
+    """Largest error at the end of a level, in percent of the step that started it.
+
+    For each level entered by an edge of size Δ, 100·|r_clean − y|/|Δ| at the level's last
+    sample; the maximum over levels. "Settled by the end of each level within 2.5 %" is
+    ``level_end_error_pct(...) <= 2.5``. NaN when the reference has no edge.
+
+    Examples
+    --------
+    >>> level_end_error_pct([0.0, 1.0, 2.0, 3.0], [1.0, 1.0, 0.0, 0.0], [0.5, 0.99, 0.5, 0.02])
+    2.0
+    """
+    ts, _ = sampling(t)
+    r = signal("r_clean", r_clean, ts.size)
+    yy = signal("y", y, ts.size)
+    edges = reference_edges(r, y0)
+    if not edges:
+        return math.nan
+    size_at = {e.index: abs(e.size) for e in edges}
+    worst = 0.0
+    for start, stop in _levels(edges, ts.size):
+        if start in size_at:  # a level entered by an edge (not a leading r(0) = y0 level)
+            worst = max(worst, 100.0 * float(abs(r[stop - 1] - yy[stop - 1])) / size_at[start])
+    return worst
+
+
 def classify(t: Any, r_clean: Any, y: Any, *, diverged_at: float | None = None,
              y0: float = 0.0, fraction: float = 0.3) -> Verdict:
     """Verdict on a run: ``stable``, ``diverged``, ``limit-cycle`` or ``not-settled``.
