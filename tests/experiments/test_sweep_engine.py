@@ -44,7 +44,8 @@ def test_scale_keys_change_the_plant_not_the_model():
     taus = sc.plant_model.time_constants()
     assert taus[0] == pytest.approx(0.8 * nominal[0]) or taus[1] == pytest.approx(0.8 * nominal[0])
     assert sc.plant_model.dead_time == pytest.approx(1.3 * 3.73)
-    assert sc.design_model.dead_time == 3.73 and sc.design_model.dc_gain == pytest.approx(1.0)
+    assert sc.design_model.dead_time == 3.73
+    assert sc.design_model.dc_gain == pytest.approx(1.0)
     assert params == {"kc": 2.0}
 
 

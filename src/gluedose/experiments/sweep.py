@@ -19,7 +19,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -198,7 +198,6 @@ def run_tasks(
 ) -> list[dict[str, Any]]:
     """Run tasks on a local thread pool (all cores) or on a Dask cluster at ``scheduler``."""
     rows: list[dict[str, Any]] = []
-    results: Iterable[list[dict[str, Any]]]
     if scheduler is None:
         from concurrent.futures import ThreadPoolExecutor
 
