@@ -1,7 +1,13 @@
 """Plant models: continuous transfer functions with dead time and their exact sampled form."""
 
 from gluedose.plants._actuator import actuator_limit
-from gluedose.plants._discrete import DiscretePlant, discretise, plant_advance, plant_output
+from gluedose.plants._discrete import (
+    DiscretePlant,
+    discretise,
+    phase_variables,
+    plant_advance,
+    plant_output,
+)
 from gluedose.plants._model import (
     PAPER_DEAD_TIME,
     PAPER_DEN,
@@ -25,6 +31,7 @@ __all__ = [
     "actuator_limit",
     "discretise",
     "paper_plant",
+    "phase_variables",
     "plant_advance",
     "plant_output",
 ]

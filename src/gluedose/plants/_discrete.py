@@ -73,6 +73,21 @@ def plant_advance(p: np.ndarray, x: np.ndarray, v: float) -> None:
         x[i] = acc
 
 
+def phase_variables(plant: DiscretePlant, x: np.ndarray) -> np.ndarray:
+    """Output and its derivatives [y, ẏ, …, y⁽ⁿ⁻¹⁾] at a sample, from the plant state.
+
+    For a model without zeros, y⁽ⁱ⁾ = C Aⁱ x (C Aⁱ⁻¹ B = 0 for i < n), which are the states
+    x1, x2, x3 of Eq. (6) of the paper for the third-order model. Works on a batch of states
+    (rows) too.
+    """
+    a, _, c, _ = tf2ss(np.asarray(plant.model.num), np.asarray(plant.model.den))
+    n = a.shape[0]
+    rows = [c[0]]
+    for _ in range(n - 1):
+        rows.append(rows[-1] @ a)
+    return np.asarray(x)[..., :n] @ np.array(rows).T
+
+
 @dataclass(frozen=True, slots=True)
 class DiscretePlant:
     """The exact sampled form of a :class:`LinearModel` at step ``dt``.

@@ -85,7 +85,7 @@ def closed_loop_rows(
     u_out: np.ndarray,
     ua_out: np.ndarray,
     stop: np.ndarray,
-    diverged: np.ndarray,
+    status: np.ndarray,
 ) -> None:
     """:func:`closed_loop` for every row; ``lim`` rows are (u_min, u_max, du_max, y_bound)."""
     for i in range(p.shape[0]):
@@ -94,7 +94,7 @@ def closed_loop_rows(
             lim[i, 0], lim[i, 1], lim[i, 2], lim[i, 3], y_out[i], u_out[i], ua_out[i],
         )  # fmt: skip
         stop[i] = s
-        diverged[i] = dv
+        status[i] = dv
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,8 +124,47 @@ def _spec(case: BatchCase, servo: bool) -> tuple[Scenario, ControllerSpec]:
     return sc, build_spec(kind, merged, design_context(sc))
 
 
-def run_chunk(cases: Sequence[BatchCase], servo: bool = False) -> list[SimulationResult]:
-    """Run ``cases`` (same kind, same number of steps) in one compiled call."""
+@dataclass(eq=False)
+class PreparedChunk:
+    """Padded arrays of one chunk, ready for :func:`closed_loop_rows` (``args``)."""
+
+    built: list[tuple[Scenario, ControllerSpec]]
+    signals: list[Any]
+    kid: int
+    steps: int
+    p: np.ndarray
+    x0: np.ndarray
+    pp: np.ndarray
+    xp0: np.ndarray
+    r: np.ndarray
+    d: np.ndarray
+    noise: np.ndarray
+    lim: np.ndarray
+
+    def __post_init__(self) -> None:
+        m, n = len(self.built), self.steps
+        self.x = self.x0.copy()
+        self.xp = self.xp0.copy()
+        self.y = np.zeros((m, n))
+        self.u = np.zeros((m, n))
+        self.ua = np.zeros((m, n))
+        self.stop = np.zeros(m, dtype=np.int64)
+        self.status = np.zeros(m, dtype=np.int64)
+
+    def reset(self) -> None:
+        """Restore the initial controller and plant states (to run again)."""
+        self.x[:] = self.x0
+        self.xp[:] = self.xp0
+
+    @property
+    def args(self) -> tuple[Any, ...]:
+        """Arguments of :func:`closed_loop_rows`."""
+        return (self.kid, self.p, self.x, self.pp, self.xp, self.r, self.d, self.noise, self.lim,
+                self.y, self.u, self.ua, self.stop, self.status)
+
+
+def prepare_chunk(cases: Sequence[BatchCase], servo: bool = False) -> PreparedChunk:
+    """Build specs, plants and signals of ``cases`` (one kernel, one run length) and pad them."""
     built = [_spec(c, servo) for c in cases]
     kids = {kernel_id(spec.update) for _, spec in built}
     steps = {sc.run.steps for sc, _ in built}
@@ -134,13 +173,6 @@ def run_chunk(cases: Sequence[BatchCase], servo: bool = False) -> list[Simulatio
     (kid,), (n,) = kids, steps
     plants = [discretise(sc.simulated_model, sc.run.dt) for sc, _ in built]
     sigs = [scenario_signals(sc) for sc, _ in built]
-    p = _stack([spec.params for _, spec in built])
-    x = _stack([spec.initial_state for _, spec in built])
-    pp = _stack([pl.params for pl in plants])
-    xp = _stack([pl.initial_state() for pl in plants])
-    r = np.vstack([s.r for s in sigs])
-    d = np.vstack([s.d for s in sigs])
-    noise = np.vstack([s.noise for s in sigs])
     lim = np.array(
         [
             [
@@ -152,33 +184,49 @@ def run_chunk(cases: Sequence[BatchCase], servo: bool = False) -> list[Simulatio
             for (sc, _), s in zip(built, sigs, strict=True)
         ]
     )
-    m = len(built)
-    y_out, u_out, ua_out = np.zeros((m, n)), np.zeros((m, n)), np.zeros((m, n))
-    stop = np.zeros(m, dtype=np.int64)
-    diverged = np.zeros(m, dtype=np.int64)
-    closed_loop_rows(kid, p, x, pp, xp, r, d, noise, lim, y_out, u_out, ua_out, stop, diverged)
+    return PreparedChunk(
+        built=built,
+        signals=sigs,
+        kid=kid,
+        steps=n,
+        p=_stack([spec.params for _, spec in built]),
+        x0=_stack([spec.initial_state for _, spec in built]),
+        pp=_stack([pl.params for pl in plants]),
+        xp0=_stack([pl.initial_state() for pl in plants]),
+        r=np.vstack([s.r for s in sigs]),
+        d=np.vstack([s.d for s in sigs]),
+        noise=np.vstack([s.noise for s in sigs]),
+        lim=lim,
+    )
+
+
+def run_chunk(cases: Sequence[BatchCase], servo: bool = False) -> list[SimulationResult]:
+    """Run ``cases`` (same kind, same number of steps) in one compiled call."""
+    c = prepare_chunk(cases, servo)
+    closed_loop_rows(*c.args)
     results = []
-    for i, ((sc, spec), sig) in enumerate(zip(built, sigs, strict=True)):
-        s = slice(0, int(stop[i]))
+    for i, ((sc, spec), sig) in enumerate(zip(c.built, c.signals, strict=True)):
+        stop = int(c.stop[i])
+        s = slice(0, stop)
         results.append(
             SimulationResult(
                 t=sig.t[s],
                 r=sig.r[s],
                 r_clean=sig.r_clean[s],
-                y=y_out[i, s],
-                y_meas=y_out[i, s] + sig.noise[s],
-                u=u_out[i, s],
-                u_applied=ua_out[i, s],
+                y=c.y[i, s],
+                y_meas=c.y[i, s] + sig.noise[s],
+                u=c.u[i, s],
+                u_applied=c.ua[i, s],
                 d=sig.d[s],
                 kind=spec.kind,
                 parameters=dict(spec.parameters),
-                diverged_at=_diverged_time(sig.t, int(stop[i]), int(diverged[i])),
+                diverged_at=_diverged_time(sig.t, stop, int(c.status[i])),
                 u_min=sc.actuator.u_min,
                 u_max=sc.actuator.u_max,
                 dead_time=sc.simulated_model.dead_time,
                 scenario_name=sc.name,
                 dt=sc.run.dt,
-                steps_planned=n,
+                steps_planned=c.steps,
             )
         )
     return results

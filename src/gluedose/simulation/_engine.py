@@ -109,6 +109,7 @@ def simulate(
     servo: bool = False,
     controller: KernelController | None = None,
     progress: Callable[[int], None] | None = None,
+    probe: Callable[[int, np.ndarray, np.ndarray], None] | None = None,
 ) -> SimulationResult:
     """Run one closed loop of ``scenario``.
 
@@ -125,6 +126,9 @@ def simulate(
     progress : callable, optional
         Called with the number of samples done since the last call, every ``PROGRESS_EVERY``
         samples and at the end (e.g. ``tqdm.update``).
+    probe : callable, optional
+        ``probe(k, controller_state, plant_state)`` after the controller's update at sample k
+        (read-only views, for recording internal signals such as observer estimates).
 
     Returns
     -------
@@ -159,6 +163,8 @@ def simulate(
             break
         ua = actuator_limit(u, ua, u_min, u_max, du_max)
         track(ua)
+        if probe is not None:
+            probe(k, ctrl.state, px)
         u_log[k] = u
         ua_log[k] = ua
         plant_advance(pp, px, ua + d[k])
