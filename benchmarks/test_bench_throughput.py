@@ -4,7 +4,8 @@
   the compiled batch loop on all cores; signal generation and metrics are excluded (timed
   separately by the sweep), compile time excluded (warm-up call first).
 * python-control: ``input_output_response`` of the same SIMC PI loop with a 5th-order Padé
-  delay on a 100 s grid at dt = 0.01; our scalar engine and the batch loop (200 copies, 2 threads) on the same loop; the
+  delay on a 100 s grid at dt = 0.01; our scalar engine and the batch loop (200 copies,
+  2 threads) on the same loop; the
   ratios are printed and stored in ``extra_info``.
 """
 

@@ -14,17 +14,52 @@ Kernel conventions
   a kernel is called, so a kernel never sees NaN from outside.
 * ``fastmath`` is off: the scalar and batch paths must agree bit for bit.
 
+On-disk cache
+-------------
+numba caches each compiled function keyed on its *own* source file only, but a cached caller
+(the batch loop) contains the code of every kernel it calls. To never run a stale callee, the
+cache folder is keyed on a hash of all the package's sources: ``<root>/<hash>``, where root is
+``$NUMBA_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/gluedose/numba`` (``~/.cache/...``). A
+changed source means one full recompilation, never a wrong result.
+
 Set ``NUMBA_DISABLE_JIT=1`` to run every kernel as plain Python (for debugging or coverage).
 """
 
 from __future__ import annotations
 
+import hashlib
+import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numba
+import numba.core.config
 
 F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _source_hash() -> str:
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256(numba.__version__.encode())
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("NUMBA_CACHE_DIR")
+    if base:
+        root = Path(base)
+    else:
+        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        root = Path(xdg) / "gluedose" / "numba"
+    return root / _source_hash()
+
+
+CACHE_DIR = _cache_dir()
+numba.core.config.CACHE_DIR = str(CACHE_DIR)
 
 
 def kernel(func: F) -> F:

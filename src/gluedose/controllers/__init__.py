@@ -34,4 +34,4 @@ __all__ = [
     "track_applied",
 ]
 
-from gluedose.controllers import _load_all  # noqa: E402,F401  (registers the built-in kinds)
+from gluedose.controllers import _load_all  # noqa: F401  (registers the built-in kinds)

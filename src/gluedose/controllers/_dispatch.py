@@ -14,9 +14,12 @@ import math
 import numpy as np
 
 from gluedose._kernel import kernel
+from gluedose.controllers._adrc import adrc_update
 from gluedose.controllers._constant import constant_update
+from gluedose.controllers._paper_compound import paper_compound_update
 from gluedose.controllers._pid import pid_update
 from gluedose.controllers._protocol import UpdateKernel
+from gluedose.controllers._smc import smc_update
 from gluedose.controllers._smith import smith_pi_update
 from gluedose.errors import ConfigError
 
@@ -24,6 +27,9 @@ KERNEL_IDS: dict[UpdateKernel, int] = {
     constant_update: 0,
     pid_update: 1,
     smith_pi_update: 2,
+    paper_compound_update: 3,
+    adrc_update: 4,
+    smc_update: 5,
 }
 
 
@@ -36,6 +42,12 @@ def controller_update(kid: int, p: np.ndarray, x: np.ndarray, y: float, r: float
         return pid_update(p, x, y, r)
     if kid == 2:
         return smith_pi_update(p, x, y, r)
+    if kid == 3:
+        return paper_compound_update(p, x, y, r)
+    if kid == 4:
+        return adrc_update(p, x, y, r)
+    if kid == 5:
+        return smc_update(p, x, y, r)
     return math.nan
 
 

@@ -13,7 +13,7 @@ Symbols
 n            order of the plant model y⁽ⁿ⁾ = f + b0·u the observer assumes (1..3)
 z1..z(n+1)   estimates of y, ẏ, …, y⁽ⁿ⁻¹⁾ and of the total disturbance f (z(n+1))
 b0           input gain of the model [y units/(s^n · u units)]
-beta_i       observer gains; [G03]: β_i = C(n+1, i)·ω_o^i puts all poles at s = −ω_o
+beta_i       observer gains; :func:`eso_gains` puts all poles at s = −ω_o [G03]
 alpha_i      fal exponents; α_i = 1 for every i gives the linear ESO exactly
 delta        half-width of fal's linear zone [y units]
 h            sample time [s]
@@ -76,7 +76,8 @@ def eso_step(
 
 
 def eso_gains(omega_o: float, n: int) -> np.ndarray:
-    """Gains β_i = C(n+1, i)·ω_o^i, i = 1 … n+1: all observer poles at s = −ω_o [G03]."""
+    """Gains β_1 … β_(n+1) placing all observer poles at s = −ω_o [G03]."""
+    # (s + ω_o)ⁿ⁺¹ = sⁿ⁺¹ + β_1 sⁿ + … + β_(n+1):  β_i = C(n+1, i)·ω_o^i
     return np.array([math.comb(n + 1, i) * omega_o**i for i in range(1, n + 2)], dtype=np.float64)
 
 

@@ -13,42 +13,52 @@ Symbols (reading of shared/DESIGN.md §2)
 ----------------------------------------
 ===========  ==========================================================================
 x̂ = xh       state estimate [x1, x2, x3] = [y, ẏ, ÿ] of the Eq. (6) model (n = 3)
-A, B, C      companion matrix of a(x) = −(a2·x3 + a1·x2 + a0·x1); B = [0, 0, b]ᵀ; C = [1, 0, 0]
-L            observer gain, L_i = β_i/ε^i (Eq. 11)
-σ            the s = 9 Gaussian activations, σ_j = exp(−‖x̂ − c_j·[1,1,1]‖²/(2ρ²)) (Eq. 13)
+A, B, C      companion matrix of a(x) (coefficients a2, a1, a0), B = [0, 0, b]ᵀ, C = [1, 0, 0]
+L            observer gain of Eq. (11) from β and ε, computed in :func:`nnso_design`
+σ            the s = 9 Gaussian activations of Eq. (13), centres c_j·[1, 1, 1], width ρ
 Ŵ = W        output weights, Ŵ ∈ R^{9×3} (stored row-major, W[j, i] at 3j + i)
 w            network output Ŵᵀσ(x̂) ∈ R³ (Eq. 15); its third entry is f̂
 ỹ            output error y − C·x̂ (Eq. 20); the innovation of the discrete observers
 g            sensitivity (C(A − LC)⁻¹)ᵀ of Eq. (24)-(25) (discrete counterpart: see below)
 η, κ         learning rate and leakage gain of Eq. (22)/(25)
+δ            regressor-energy floor of the normalised law
 h            sample time [s]
 ===========  ==========================================================================
 
-Adaptive law, Eq. (25) read dimensionally (Ŵᵀ ∈ R^{3×9}):
-Ŵᵀ' = −η·g·ỹ·σ(x̂)ᵀ − κ|ỹ|·Ŵᵀ, a gradient descent on J = ½ỹ² (Eq. 21) because a constant
-output error w − W·σ of the network gives the steady-state output error ỹ = gᵀ(w − Wᵀσ).
-With the paper's ε = 0.001, g ≈ −ε³·[a1, a2, 1], so |f̂| ≤ (η/κ)|g3|·‖σ‖² ≈ 4.5e−9: the NN is
-inert. Two options change that (neither is in [P]):
+Adaptive law. Eq. (25) is read dimensionally, with Ŵᵀ ∈ R^{3×9} (:func:`nn_weight_update`):
+it is then the gradient descent on J = ½ỹ² (Eq. 21), because a constant error of the network
+output gives the steady-state output error gᵀ·(that error). With the paper's ε = 0.001,
+g ≈ −ε³·[a1, a2, 1], so the leakage balance bounds |f̂| by (η/κ)|g3|·‖σ‖² ≈ 4.5e−9: the NN
+is inert (in a paper-scale run |f̂| stays near 1e−13). Two options change that (not in [P]):
 
-* ``law = "normalised"`` [IS96]: the same Eq. (25) with η → η/(‖g‖²(δ + σᵀσ)) and
-  κ → κ/‖g‖, i.e. the gradient scaled by the inverse squared sensitivity and the regressor
-  energy. Then f̂ obeys ḟ̂ ≈ −η(f̂ − f) whatever ε and ρ are: η is a rate [1/s].
+* ``law = "normalised"`` [IS96]: the same Eq. (25) with η divided by ‖g‖² and by the regressor
+  energy δ + σᵀσ, and κ divided by ‖g‖ (:func:`nnso_design`, :func:`nn_adapt`). f̂ then moves
+  towards f at the rate η [1/s] whatever ε and ρ are.
 * ``inject = "third"``: only the third network output enters Eq. (17) (the disturbance is
-  matched, it enters ẋ3 only, Eq. 6). Implemented by zeroing g1, g2, so the first two columns
-  of Ŵ stay zero. With all three outputs injected (Eq. 17 as printed) the gradient settles on
-  the minimum-norm injection gᵀw = g3·f, which gives f̂ = f/(1 + (g1² + g2²)/g3²) ≈ 0.77·f.
+  matched: it enters ẋ3 only, Eq. 6). Implemented by zeroing g1, g2, so the first two columns
+  of Ŵ stay zero. With all three outputs injected (Eq. 17 as printed) the equilibrium of the
+  gradient is the minimum-norm injection, whose third entry is only f/(1 + (g1² + g2²)/g3²)
+  ≈ 0.77·f; and the normalised law with all three injected diverges within 0.1 s at
+  ε = 0.001, because w1, w2 reach ỹ through x̂1, x̂2 within one sample, about 10⁶ times more
+  strongly than the steady-state sensitivity g the law is normalised by.
+
+The normalised law needs an observer that is exact for its model: it turns ỹ/g3 into
+disturbance units, so with ε = 0.001 any O(h) discretisation error of the Euler form (whose
+estimate leads the plant by one sample, x̂ ≈ x(t_k + h)) shows up as |f̂| of hundreds. With
+``method = "current"`` and the exact model coefficients it follows a constant input
+disturbance.
 
 Discretisations (``method``):
 
-* ``"euler"``: forward Euler of Eq. (17) from t_{k−1} to t_k with the applied u_{k−1}, the
-  network output w at x̂_{k−1} and the innovation ỹ = y_k − x̂1 at the newest sample (Han's
-  discrete ESO form, see :mod:`gluedose.controllers._eso`). The weights take one Euler step of Eq. (25) with the same ỹ, σ.
-* ``"current"`` [FPW98]: predict with the exact ZOH model, x̂⁻ = Φx̂ + Γu·u_{k−1} + Γw·w
-  (Φ = e^{Ah}, Γu = ∫₀ʰe^{As}ds·B, Γw = ∫₀ʰe^{As}ds), correct with y_k:
-  x̂ = x̂⁻ + M(y_k − Cx̂⁻). M places the eigenvalues of (I − MC)Φ at e^{λh}, λ the eigenvalues
-  of A − LC (the continuous design, mapped exactly), by Ackermann's formula. The gradient
-  uses the discrete counterpart of g, the steady-state innovation per unit of injection,
-  gᵀ = −C(I − Φ(I − MC))⁻¹Γw, which tends to C(A − LC)⁻¹ as h → 0.
+* ``"euler"`` (:func:`nnso_euler_step`): forward Euler of Eq. (17) from t_{k−1} to t_k with the
+  applied u_{k−1}, the network output at x̂_{k−1} and the innovation at the newest sample y_k
+  (Han's discrete ESO form, see :mod:`gluedose.controllers._eso`); the weights take one Euler
+  step of Eq. (25) with the same ỹ and σ.
+* ``"current"`` [FPW98] (:func:`nnso_current_step`): predict with the exact ZOH model of
+  (A, [B I]), correct with y_k. The correction gain M maps the continuous observer poles λ of
+  A − LC exactly to e^{λh} (Ackermann's formula), and the adaptive law uses the discrete
+  counterpart of g, the steady-state innovation per unit of injection, which tends to the
+  continuous g as h → 0 (both in :func:`nnso_design`).
 """
 
 from __future__ import annotations
@@ -334,12 +344,13 @@ def nnso_design(
     amat = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-a0, -a1, -a2]])
     bvec = np.array([0.0, 0.0, b])
     cvec = np.array([[1.0, 0.0, 0.0]])
-    gain_l = np.array([beta[i] / eps ** (i + 1) for i in range(N_STATES)])
+    gain_l = np.array([beta[i] / eps ** (i + 1) for i in range(N_STATES)])  # L_i = β_i/ε^i
     a_lc = amat - np.outer(gain_l, cvec)
     lam = np.linalg.eigvals(a_lc)
     if not np.all(lam.real < 0):
         raise ConfigError(f"A − LC is not Hurwitz for beta={list(beta)}, eps={eps}: poles {lam}")
-    # ZOH matrices from one exponential of [[A, [B I]], [0, 0]] (Van Loan)
+    # ZOH matrices from one exponential of [[A, [B I]], [0, 0]] (Van Loan):
+    #   Φ = e^{Ah},  Γu = ∫₀ʰ e^{As} ds·B,  Γw = ∫₀ʰ e^{As} ds
     aug = np.zeros((2 * N_STATES + 1, 2 * N_STATES + 1))
     aug[:N_STATES, :N_STATES] = amat
     aug[:N_STATES, N_STATES] = bvec
@@ -349,6 +360,9 @@ def nnso_design(
     gamma_u = ex[:N_STATES, N_STATES]
     gamma_w = ex[:N_STATES, N_STATES + 1 :]
     gain_m = _ackermann_current(phi, cvec, np.exp(lam * h))
+    # sensitivity of the steady-state output error to a constant injection w (Eq. 24-25):
+    #   continuous (Euler):  gᵀ = C(A − LC)⁻¹
+    #   current estimator:   gᵀ = −C(I − Φ(I − MC))⁻¹Γw   (→ C(A − LC)⁻¹ as h → 0)
     if method == "current":
         closed = phi @ (np.eye(N_STATES) - np.outer(gain_m, cvec))
         g = -(cvec @ np.linalg.solve(np.eye(N_STATES) - closed, gamma_w)).ravel()
@@ -359,6 +373,7 @@ def nnso_design(
         g_used[:2] = 0.0
     norm2 = float(g_used @ g_used)
     eta_k, kappa_k = eta, kappa
+    # normalised law [IS96], constant part:  η → η/‖g‖²,  κ → κ/‖g‖  (δ + σᵀσ in nn_adapt)
     if law == "normalised":
         eta_k = eta / norm2
         kappa_k = kappa / math.sqrt(norm2)

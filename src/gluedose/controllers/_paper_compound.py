@@ -13,6 +13,8 @@ c2 = 15, kg = 150, β = [3, 3, 1], ε = 0.001, centres [−6, −4, −2, −1, 
 third-order approximation of the controller's model (``ctx.model.with_first_order_delay()``);
 ``coefficients = "model"`` uses its exact companion coefficients instead of the printed ones.
 [P] gives no TD parameters: r and h0 follow :func:`gluedose.controllers._td.td_defaults`.
+With the paper's numbers the NN is inert (|f̂| ~ 1e−13); :data:`NON_INERT_NN_PARAMS` is a set
+where it learns the disturbance.
 
 Parameters (``[controller]`` keys)
 ----------------------------------
@@ -59,7 +61,7 @@ from gluedose.controllers._nnso import (
 from gluedose.controllers._protocol import X_COMMON, ControllerSpec
 from gluedose.controllers._registry import DesignContext, ParamReader, register_kind
 from gluedose.controllers._smc_law import NS_SIZE, smc_law, smc_params
-from gluedose.controllers._td import TD_CODES, td_defaults, td_step
+from gluedose.controllers._td import TD_CODES, read_td, td_step
 from gluedose.errors import ConfigError
 from gluedose.plants import PAPER_PRINTED_A, PAPER_PRINTED_B, LinearModel
 
@@ -71,6 +73,19 @@ PAPER_CENTRES = (-6.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 4.0, 6.0)
 PAPER_RHO = 100.0
 PAPER_ETA = 300.0
 PAPER_KAPPA = 600.0
+
+#: A parameter set where the NN is not inert (ours, not in [P]): the normalised law with only the
+#: third output injected, on the exact-ZOH current estimator of the exact model; f̂ then follows
+#: a constant input disturbance (f̂ → b·d at the rate η = 20 /s, no leakage needed). ρ, the
+#: centres, β, ε and the SMC gains stay the paper's.
+NON_INERT_NN_PARAMS: dict[str, Any] = {
+    "coefficients": "model",
+    "discretisation": "current",
+    "nn_law": "normalised",
+    "nn_inject": "third",
+    "eta": 20.0,
+    "kappa": 0.0,
+}
 
 # p: header, then the NNSO block and the law block
 PC_H, PC_TD_CODE, PC_TD_R, PC_TD_H0 = 0, 1, 2, 3
@@ -125,19 +140,6 @@ def _model_dict(model: LinearModel) -> dict[str, Any]:
     return {"num": list(model.num), "den": list(model.den), "dead_time": model.dead_time}
 
 
-def read_td(rd: ParamReader, ctx: DesignContext) -> tuple[str, float, float]:
-    """Read ``td``, ``td_r``, ``td_h0`` with the time-scale defaults of :func:`td_defaults`."""
-    td = rd.choice("td", "fhan", tuple(TD_CODES))
-    r_default, h0_default = td_defaults(ctx.time_scale, ctx.dt)
-    if td == "linear":  # Eq. (7): r is a bandwidth; critically damped, 2 % settling 5.8/r ≈ T/2
-        r_default = 12.0 / ctx.time_scale
-    td_r = rd.positive("td_r", r_default)
-    td_h0 = rd.positive("td_h0", h0_default)
-    if td_h0 < ctx.dt:
-        raise ConfigError(f"[controller].td_h0 must be >= dt = {ctx.dt}, got {td_h0!r}")
-    return td, td_r, td_h0
-
-
 def design_coefficients(
     rd: ParamReader, model: LinearModel
 ) -> tuple[str, tuple[float, float, float], float]:
@@ -188,7 +190,7 @@ def build_paper_compound(params: Mapping[str, Any], ctx: DesignContext) -> Contr
     nnso = nnso_design(
         a=a,
         b=b,
-        beta=beta,
+        beta=(beta[0], beta[1], beta[2]),
         eps=eps,
         centres=centres,
         rho=rho,
@@ -244,6 +246,4 @@ def build_paper_compound(params: Mapping[str, Any], ctx: DesignContext) -> Contr
         "dt": ctx.dt,
         **nnso.report,
     }
-    return ControllerSpec(
-        "paper-compound", paper_compound_update, p, np.zeros(PC_STATE_SIZE), used
-    )
+    return ControllerSpec("paper-compound", paper_compound_update, p, np.zeros(PC_STATE_SIZE), used)

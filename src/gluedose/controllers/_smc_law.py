@@ -12,10 +12,10 @@ Symbols
 ===========  ==========================================================================
 x̂1..x̂3       observer estimates of y, ẏ, ÿ
 yd..y⃛d      reference and its derivatives (TD: v1, v2, its acceleration; y⃛d = 0)
-e, ė, ë      tracking errors; consistent reading e = x̂ − yd (the sign of Eq. 32)
-s            sliding variable s = c1·e + c2·ė + ë (Eq. 32)
-r̂            r̂ = c1·ė + c2·ë − y⃛d (Eq. 33)
-a(x̂)         −(a2·x̂3 + a1·x̂2 + a0·x̂1), the known part of ẋ3 (Eq. 6)
+e, ė, ë      tracking errors (sign: see the reading below)
+s            sliding variable of Eq. (32), ŝ its estimate from x̂
+r̂            the derivative terms of ṡ that the law cancels (Eq. 33)
+a(x̂)         the known part of ẋ3 (Eq. 6), coefficients a2, a1, a0
 b            input gain of Eq. (6)
 f̂            estimate of the total disturbance f (NNSO third output, or 0)
 kg           reaching gain: ṡ = −kg·s for the nominal loop [1/s]
@@ -23,12 +23,13 @@ k_sw, φ      switching gain [units of ṡ] and boundary-layer half-width [units
              is Eq. (33) as printed (a proportional reaching law, no switching term)
 ===========  ==========================================================================
 
-Reading (shared/DESIGN.md §2). Eq. (32) defines e = x1 − yd, but Eq. (33) prints
-ê = yd − x̂1, ė̂ = ẏd − x̂2, ë̂ = ÿd − x̂3 and omits a(x̂). From ṡ = c1ė + c2ë + a(x) + bu + f − y⃛d,
-the law that gives ṡ = −kg·s is u = (−kg·ŝ − r̂ − a(x̂) − f̂)/b with e = x̂ − yd; that is the
-default. With the printed signs ŝ changes sign while the kg·ŝ term does not, which puts the
-sliding variable's pole at s = +kg: ``paper_signs = true`` reproduces Eq. (33) exactly as
-printed (sign q = −1 on the errors, no a(x̂)) to show that it diverges.
+Reading (shared/DESIGN.md §2). Eq. (32) defines the error as state minus reference, but
+Eq. (33) prints the estimated errors as reference minus estimate and leaves a(x̂) out. Only the
+sign of Eq. (32) together with the compensation of a(x̂) makes the nominal loop obey
+ṡ = −kg·s (differentiate Eq. 32 along Eq. 6): that is the default (:func:`smc_law`). With the
+printed signs ŝ changes sign while the kg·ŝ term does not, which puts the sliding variable's
+pole at +kg: ``paper_signs = true`` reproduces Eq. (33) exactly as printed (sign q = −1 on the
+errors, no a(x̂)) to show that it diverges.
 """
 
 from __future__ import annotations
@@ -77,9 +78,7 @@ def smc_law(
     phi = ps[NS_PHI]
     switch = sat(s / phi) if phi > 0.0 else np.sign(s)
     a_x = -(ps[NS_A] * xh[2] + ps[NS_A + 1] * xh[1] + ps[NS_A + 2] * xh[0])
-    u = (
-        -ps[NS_KG] * s - ps[NS_KSW] * switch - r_hat - ps[NS_COMP_A] * a_x - f_hat
-    ) / ps[NS_B]
+    u = (-ps[NS_KG] * s - ps[NS_KSW] * switch - r_hat - ps[NS_COMP_A] * a_x - f_hat) / ps[NS_B]
     return u, s
 
 

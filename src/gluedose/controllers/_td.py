@@ -19,13 +19,14 @@ h            integration step = sample time [s]
 h0           fhan filter factor [s], h0 >= h (fhan's linear zone has time constant h0)
 ===========  ==========================================================================
 
-Every step kernel works on a state slice ``v = [v1, v2]`` in place and returns ``acc``, so that
-``v2[k+1] = v2[k] + h·acc``. The controllers use y⃛d = 0 (shared/DESIGN.md §2).
+Every step kernel works on a state slice ``v = [v1, v2]`` in place and returns ``acc``, the
+acceleration it applied over the step. The controllers use y⃛d = 0 (shared/DESIGN.md §2).
 
-Discretisation of Eq. (8): forward Euler, ``v1 += h·v2; v2 += h·acc`` with acc from the sign
-law at t_k. Near the target the switching curve is crossed every sample, so the Euler sign TD
-chatters (|v2| ~ r·h, |v1 − yd| ~ r·h²): the reason [H09] replaced it by fhan, the exact
-discrete time-optimal synthesis, which reaches the target without chattering.
+Discretisation of Eq. (8) (:func:`td_sign_step`): forward Euler, the sign law evaluated at
+t_k and held over the step. Near the target the switching curve is crossed every sample, so
+the Euler sign TD chatters (|v2| a few r·h, |v1 − yd| a few r·h²): the reason [H09] replaced it
+by fhan, the exact discrete time-optimal synthesis, which reaches the target without
+chattering.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ import math
 import numpy as np
 
 from gluedose._kernel import kernel
+from gluedose.controllers._registry import DesignContext, ParamReader
 from gluedose.errors import ConfigError
 
 #: Codes of the TD kinds in parameter vectors.
@@ -158,3 +160,23 @@ def td_trajectory(
         out[1, k] = v[1]
         out[2, k] = td_step(code, v, float(target), float(r), filt, float(h))
     return out[0], out[1], out[2]
+
+
+def read_td(
+    rd: ParamReader, ctx: DesignContext, r_fhan: float | None = None
+) -> tuple[str, float, float]:
+    """Read ``td``, ``td_r``, ``td_h0``; defaults from :func:`td_defaults` or ``r_fhan``.
+
+    ``r_fhan`` replaces the default speed factor of the fhan and sign TDs (a kind's own rule).
+    """
+    td = rd.choice("td", "fhan", tuple(TD_CODES))
+    r_default, h0_default = td_defaults(ctx.time_scale, ctx.dt)
+    if r_fhan is not None:
+        r_default = r_fhan
+    if td == "linear":  # Eq. (7): r is a bandwidth; critically damped, 2 % settling 5.8/r ≈ T/2
+        r_default = 12.0 / ctx.time_scale
+    td_r = rd.positive("td_r", r_default)
+    td_h0 = rd.positive("td_h0", h0_default)
+    if td_h0 < ctx.dt:
+        raise ConfigError(f"[controller].td_h0 must be >= dt = {ctx.dt}, got {td_h0!r}")
+    return td, td_r, td_h0

@@ -46,9 +46,10 @@ from 15 Hz as a real pump does. The flowmeter adds white noise [kg/s] to the del
 
 from __future__ import annotations
 
+import itertools
 import math
 from bisect import bisect_right
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -137,10 +138,12 @@ class BeltChange:
     def __post_init__(self) -> None:
         nonnegative_param("time", self.time)
         nonnegative_param("ramp", self.ramp)
+        object.__setattr__(self, "time", float(self.time))
+        object.__setattr__(self, "ramp", float(self.ramp))
         if self.load is not None:
-            positive_param("load", self.load)
+            object.__setattr__(self, "load", positive_param("load", self.load))
         if self.speed is not None:
-            positive_param("speed", self.speed)
+            object.__setattr__(self, "speed", positive_param("speed", self.speed))
         if self.load is None and self.speed is None:
             raise ConfigError(f"a belt change at time {self.time!r} must set load or speed")
 
@@ -361,9 +364,9 @@ class PumpCurve:
             )
         if f[0] != 0.0 or f[-1] != MAX_HZ:
             raise ConfigError(f"the pump curve must span 0 to {MAX_HZ:g} Hz, got {list(f)!r}")
-        if any(not b > a for a, b in zip(f, f[1:], strict=False)):
+        if any(not b > a for a, b in itertools.pairwise(f)):
             raise ConfigError(f"frequency_hz must be strictly increasing, got {list(f)!r}")
-        if any(not b > a for a, b in zip(q, q[1:], strict=False)):
+        if any(not b > a for a, b in itertools.pairwise(q)):
             raise ConfigError(f"pump flows must be strictly increasing, got {list(q)!r}")
         object.__setattr__(self, "frequency_hz", f)
         object.__setattr__(self, "flow", q)
@@ -447,8 +450,8 @@ def mean_tracking_delay(
     delay : float
         T [s].
     settled : bool
-        False if y did not settle within 2 % of the step (then T is meaningless; the caller
-        falls back to the dead time).
+        False if y did not settle within 2 % of the step or the controller produced a
+        non-finite output (then T is meaningless; the caller falls back to the dead time).
     """
     if horizon is None:
         lags = sum(abs(1.0 / p.real) for p in model.poles if p.real < 0)
@@ -458,12 +461,14 @@ def mean_tracking_delay(
     )
     ctrl = make_controller(kind, params, ctx)
     plant = Plant(model, dt)
-    n = int(round(horizon / dt))
+    n = round(horizon / dt)
     y = plant.output()
     err = np.empty(n)
     for k in range(n):
         err[k] = 1.0 - y
         u = ctrl.update(y, 1.0)
+        if not math.isfinite(u):
+            return math.nan, False
         ua = min(max(u, U_MIN), U_MAX)
         ctrl.track(ua)
         y = plant.step(ua)
@@ -471,9 +476,3 @@ def mean_tracking_delay(
     settled = bool(np.all(np.isfinite(err)) and np.max(np.abs(tail)) < 0.02)
     return float(np.sum(err) * dt), settled
 
-
-def check_sequence(name: str, values: Sequence[Any]) -> list[Any]:
-    """Return ``values`` as a list or raise ConfigError if it is not a list."""
-    if not isinstance(values, list | tuple):
-        raise ConfigError(f"{name} must be a list, got {values!r}")
-    return list(values)

@@ -25,7 +25,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-from gluedose._validation import finite_param, nonnegative_param, positive_param
+from gluedose._validation import nonnegative_param, positive_param
 from gluedose.errors import ConfigError
 
 #: The raw materials of Fig. 1 of [P], in the order used by every per-material array.
@@ -99,7 +99,9 @@ class RawMaterial:
         material_index(self.name)
         rs = nonnegative_param("resin_solids_pct", self.resin_solids_pct)
         if not rs <= 100.0:
-            raise ConfigError(f"resin_solids_pct must be at most 100, got {self.resin_solids_pct!r}")
+            raise ConfigError(
+                f"resin_solids_pct must be at most 100, got {self.resin_solids_pct!r}"
+            )
         cap = positive_param("tank_capacity", self.tank_capacity)
         init = nonnegative_param("tank_initial", self.tank_initial)
         low = nonnegative_param("tank_low", self.tank_low)
@@ -274,7 +276,3 @@ def check_materials(materials: Sequence[RawMaterial]) -> tuple[RawMaterial, ...]
         raise ConfigError(f"materials must be {list(RAW_MATERIALS)} in this order, got {names}")
     return tuple(materials)
 
-
-def finite_or_none(name: str, value: Any) -> float | None:
-    """``None`` stays ``None``; anything else must be a finite number."""
-    return None if value is None else finite_param(name, value)

@@ -38,7 +38,8 @@ feedback, tank empty switches), as a PLC would::
     IDLE ──level < low──▶ FILL ──all barrels full, valves closed──▶ DISCHARGE ──barrels empty──▶
     AGITATE ──agitate_time──▶ IDLE (batch completed)
     FILL ◀──tank refilled── HOLD ◀──tank empty switch── FILL
-    FILL / DISCHARGE ──timeout or valve fault──▶ FAULT (barrels drained to waste) ──retry_delay──▶ IDLE
+    FILL / DISCHARGE ──timeout or valve fault──▶ FAULT (barrels drained to waste)
+    FAULT ──retry_delay passed and barrels empty──▶ IDLE
 
 A batch is ``high − low`` kg of the layer's glue recipe (shares fixed when the batch starts).
 Step timeouts: a barrel's fill is limited to ``timeout_factor × set/fill_rate + timeout_margin``
@@ -974,6 +975,6 @@ class MixingStation:
             [draws.get(layer, 0.0) for layer in self.layers], self.faults, t, dt,
         )
         for a in alarms:
-            log.warning("t = %.0f s: %s: %s", a.time, a.kind, a.text)
+            log.info("alarm at t = %.0f s: %s: %s", a.time, a.kind, a.text)
         self.alarms.extend(alarms)
         return alarms

@@ -16,6 +16,7 @@ from gluedose.plants._model import (
     PAPER_PRINTED_B,
     LinearModel,
     paper_plant,
+    total_disturbance,
 )
 from gluedose.plants._plant import Plant
 
@@ -34,4 +35,5 @@ __all__ = [
     "phase_variables",
     "plant_advance",
     "plant_output",
+    "total_disturbance",
 ]

@@ -136,3 +136,37 @@ class LinearModel:
 def paper_plant() -> LinearModel:
     """Eq. (4) of [P], the true plant with its exact dead time."""
     return LinearModel(PAPER_NUM, PAPER_DEN, PAPER_DEAD_TIME)
+
+
+def total_disturbance(
+    x: np.ndarray,
+    v: np.ndarray,
+    true_a: tuple[float, ...],
+    true_b: float,
+    model_a: tuple[float, ...],
+    model_b: float,
+    u: np.ndarray,
+) -> np.ndarray:
+    """The total disturbance f of Eq. (6) of [P] that a controller with a model (a, b) faces.
+
+    Eq. (6): ẋ3 = a(x) + b·u + f, a(x) = −a2 x3 − a1 x2 − a0 x1. The true third-order plant
+    moves as ẋ3 = −ā·x + b̄·v with v = u_applied + d (input-equivalent disturbance), so
+
+        f = (−ā·x + b̄·v) − (−a·x + b·u)
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Phase variables [x1, x2, x3] = [y, ẏ, ÿ] per sample (rows), e.g. from
+        :func:`~gluedose.plants.phase_variables`.
+    v : numpy.ndarray
+        Plant input u_applied + d per sample.
+    true_a, true_b : the plant's monic coefficients [a2, a1, a0] and gain b̄.
+    model_a, model_b : the controller's a(·) and b (the printed 0.544, 0.09, 0.004 and 0.004).
+    u : numpy.ndarray
+        The applied input u the controller believes drives the plant.
+    """
+    xs = np.asarray(x)[:, ::-1]  # [x3, x2, x1] against [a2, a1, a0]
+    true_rate = -xs @ np.asarray(true_a) + true_b * np.asarray(v)
+    model_rate = -xs @ np.asarray(model_a) + model_b * np.asarray(u)
+    return np.asarray(true_rate - model_rate)

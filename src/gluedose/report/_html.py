@@ -25,7 +25,8 @@ th:first-child, td:first-child { text-align: left; }
 figure { margin: 1.2em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
 .claim { background: #f4f4fb; border-left: 4px solid #77a; padding: 0.4em 0.8em; }
 .ours { background: #f4fbf4; border-left: 4px solid #7a7; padding: 0.4em 0.8em; }
-.verdict-holds { color: #174; font-weight: bold; } .verdict-fails { color: #a12; font-weight: bold; }
+.verdict-holds { color: #174; font-weight: bold; }
+.verdict-fails { color: #a12; font-weight: bold; }
 .num { font-variant-numeric: tabular-nums; }
 """
 

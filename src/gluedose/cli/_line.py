@@ -1,0 +1,93 @@
+"""``gluedose line [SCENARIO] [--out DIR] [--controller KIND]``: simulate a production shift.
+
+SCENARIO is a TOML file (schema: :mod:`gluedose.line._scenario`) or a built-in name
+(``line-shift``, the default). The shift is run twice with the same noise and events, with the
+setpoint preview and without, and DIR receives ``line.json`` and four PNG plots
+(:mod:`gluedose.line._output`). A bad scenario raises :class:`~gluedose.errors.ConfigError` before
+anything is written; the main CLI turns it into a one-line message and exit status 2. Progress goes
+to stderr, a short summary to stdout.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from gluedose.errors import ConfigError
+from gluedose.line import (
+    BUILTIN_LINE_SCENARIOS,
+    load_line_scenario,
+    simulate_line,
+    write_line_outputs,
+)
+
+DEFAULT_OUT = "gluedose-line"
+
+
+def add_parser(subparsers: Any) -> None:
+    """Add the ``line`` subcommand to an argparse ``subparsers`` object."""
+    p = subparsers.add_parser(
+        "line",
+        help="simulate a production shift of the dosing line (belts, flow loops, mixing station)",
+        description=(
+            "Simulate a shift of the particleboard dosing line: belt weighers, ratio setpoints "
+            "with transport-delay preview, one flow loop per layer, and the glue mixing station "
+            "with its batch sequencer. Runs the shift with and without preview and writes "
+            "DIR/line.json and PNG plots."
+        ),
+    )
+    p.add_argument(
+        "scenario",
+        nargs="?",
+        default=BUILTIN_LINE_SCENARIOS[0],
+        metavar="SCENARIO",
+        help=f"line scenario file or built-in name ({', '.join(BUILTIN_LINE_SCENARIOS)}; "
+        f"default {BUILTIN_LINE_SCENARIOS[0]})",
+    )
+    p.add_argument(
+        "--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory ({DEFAULT_OUT})"
+    )
+    p.add_argument(
+        "--controller",
+        default=None,
+        metavar="KIND",
+        help="flow-loop controller kind, overriding the scenario's [controller] (its "
+        "parameters are dropped)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``gluedose line``; return the exit status (0).
+
+    Raises
+    ------
+    gluedose.errors.ConfigError
+        Bad scenario, controller kind or output directory (nothing is written for a bad
+        scenario).
+    """
+    scenario = load_line_scenario(args.scenario)
+    if args.controller:
+        try:
+            scenario = scenario.with_controller(args.controller)
+        except ConfigError as e:
+            raise ConfigError(f"--controller {args.controller}: {e}") from None
+    result = simulate_line(scenario, compare=True, progress=True)
+    files = write_line_outputs(result, args.out)
+    pre, nop = result.preview, result.no_preview
+    print(
+        f"{scenario.name}: {scenario.run.duration / 60:.0f} min line time, controller "
+        f"{scenario.controller.kind}, preview lead {result.lead:.1f} s, "
+        f"simulated in {result.runtime_s:.1f} s"
+    )
+    print("| layer | resin ratio error % | MAD % preview | MAD % no preview | glue kg | batches |")
+    print("|---|---|---|---|---|---|")
+    for name, lr in pre.layers.items():
+        m = lr.metrics
+        mad_no = nop.layers[name].metrics.resin_ratio_mad_pct if nop is not None else float("nan")
+        print(
+            f"| {name} | {m.resin_ratio_error_pct:+.3f} | {m.resin_ratio_mad_pct:.2f} | "
+            f"{mad_no:.2f} | {m.glue_used_kg:.0f} | {lr.batches_completed} |"
+        )
+    print(f"{len(pre.alarms)} alarm(s); wrote {', '.join(str(f) for f in files)}")
+    return 0

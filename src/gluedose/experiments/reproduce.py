@@ -1,0 +1,302 @@
+"""``gluedose reproduce``: the paper's simulation study regenerated, and the honest evaluation.
+
+Paper figures (section 4 of [P]) at the paper's scale on its own model (``paper-scale``: the
+Eq. (5) third-order approximation, 10 s, no actuator limits), and their counterparts on the real
+plant: the exact 3.73 s dead time at the paper's scale, and the plant-scale benchmarks with pump
+limits (and flowmeter noise). Every number the report states is read from the metrics document
+this module computes (written as metrics.json beside report.html).
+
+References
+----------
+.. [P] P. Wang, C. Zhang, L. Zhu, C. Wang, Algorithms 12 (2019) 259, section 4, Figs. 4, 7-12.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gluedose.controllers import controller_kinds
+from gluedose.controllers._paper_compound import NON_INERT_NN_PARAMS, X_FHAT, X_S
+from gluedose.controllers._protocol import X_COMMON
+from gluedose.controllers._td import td_defaults, td_trajectory
+from gluedose.experiments.benchmark import ControllerRun, evaluate
+from gluedose.metrics import compute_metrics
+from gluedose.plants import (
+    PAPER_PRINTED_A,
+    PAPER_PRINTED_B,
+    discretise,
+    phase_variables,
+    total_disturbance,
+)
+from gluedose.simulation import Scenario, SimulationResult, load_scenario, simulate
+
+X_YD = X_COMMON + 3  # yd used at this sample, the same slot in every ADRC-family kind
+
+PAPER_KINDS = ("paper-compound", "adrc", "smc")
+BASELINES = ("pi-simc", "pid-simc", "smith-pi")
+CON_SETS: dict[str, dict[str, float]] = {
+    "Con1": {"c1": 50.0, "c2": 15.0, "kg": 150.0},  # the paper's choice
+    "Con2": {"c1": 25.0, "c2": 10.0, "kg": 150.0},  # smaller c1, c2: slower surface
+    "Con3": {"c1": 50.0, "c2": 15.0, "kg": 50.0},  # smaller kg
+    "Con4": {"c1": 200.0, "c2": 10.0, "kg": 150.0},  # larger c1: underdamped surface, overshoot
+    "Con5": {"c1": 50.0, "c2": 15.0, "kg": 600.0},  # larger kg
+}
+NN_SETS: dict[str, dict[str, Any]] = {
+    "NN1": {},  # the paper's: β=[3,3,1], ε=0.001, ρ=100, η=300, κ=600
+    "NN2": {"rho": 1.0},  # narrow Gaussians
+    "NN3": {"eta": 3e5},  # 1000× the learning rate
+    "NN4": dict(NON_INERT_NN_PARAMS),  # ours: normalised law, third output, current estimator
+    "NN5": {**NON_INERT_NN_PARAMS, "eta": 100.0},  # ours, faster learning
+}
+
+
+@dataclass
+class Recording:
+    """A run with the controller's internal signals and the true total disturbance."""
+
+    result: SimulationResult
+    yd: np.ndarray
+    s_hat: np.ndarray
+    f_hat: np.ndarray
+    f_true: np.ndarray
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def record(sc: Scenario, kind: str, params: dict[str, Any] | None = None) -> Recording:
+    """Simulate and record yd, ŝ, f̂ and the true Eq. (6) total disturbance at every sample."""
+    n = sc.run.steps
+    ctrl_states = np.zeros((n, 0))
+    plant_states: list[np.ndarray] = []
+    states: list[np.ndarray] = []
+
+    def probe(k: int, xc: np.ndarray, xp: np.ndarray) -> None:
+        states.append(xc.copy())
+        plant_states.append(xp.copy())
+
+    res = simulate(sc, kind, params, probe=probe)
+    ctrl_states = np.array(states) if states else ctrl_states
+    m = res.t.size
+    xc = ctrl_states[:m]
+    yd = xc[:, X_YD] if xc.shape[1] > X_YD else np.full(m, np.nan)
+    s_hat = xc[:, X_S] if kind == "paper-compound" else np.full(m, np.nan)
+    f_hat = xc[:, X_FHAT] if kind == "paper-compound" else np.full(m, np.nan)
+    f_true = np.full(m, np.nan)
+    model = sc.simulated_model
+    if model.order == 3 and plant_states:
+        pv = phase_variables(discretise(model, sc.run.dt), np.array(plant_states[:m]))
+        a_ctrl, b_ctrl = _controller_coefficients(res.parameters)
+        f_true = total_disturbance(
+            pv, res.u_applied + res.d, model.companion, model.b, a_ctrl, b_ctrl, res.u_applied
+        )
+    return Recording(res, yd, s_hat, f_hat, f_true)
+
+
+def _controller_coefficients(parameters: dict[str, Any]) -> tuple[tuple[float, ...], float]:
+    a = parameters.get("a", PAPER_PRINTED_A)
+    b = parameters.get("b", PAPER_PRINTED_B)
+    return tuple(float(c) for c in a), float(b)
+
+
+def _f_stats(rec: Recording, t_from: float = 1.0) -> dict[str, float]:
+    sel = rec.result.t >= t_from
+    f, fh = rec.f_true[sel], rec.f_hat[sel]
+    ok = np.isfinite(f) & np.isfinite(fh)
+    if not ok.any():
+        return {"max_abs_fhat": float("nan"), "rms_f": float("nan"),
+                "rms_f_error": float("nan"), "explained_pct": float("nan")}
+    rms_f = float(np.sqrt(np.mean(f[ok] ** 2)))
+    rms_e = float(np.sqrt(np.mean((f[ok] - fh[ok]) ** 2)))
+    return {
+        "max_abs_fhat": float(np.max(np.abs(rec.f_hat[np.isfinite(rec.f_hat)]))),
+        "rms_f": rms_f,
+        "rms_f_error": rms_e,
+        "explained_pct": 100.0 * (1.0 - (rms_e / rms_f) ** 2) if rms_f > 0 else float("nan"),
+    }
+
+
+def _tracking_error_after(rec: Recording, t_from: float = 1.0) -> float:
+    sel = rec.result.t >= t_from
+    return float(np.max(np.abs(rec.result.y[sel] - rec.yd[sel]))) if sel.any() else float("nan")
+
+
+@dataclass
+class ReproduceOutput:
+    """Everything the report shows: the metrics document and the figures."""
+
+    doc: dict[str, Any]
+    figures: dict[str, Any]
+    runs: dict[str, list[ControllerRun]]
+
+
+def run_reproduce(
+    fast: bool = False, progress: Callable[[str], None] | None = None
+) -> ReproduceOutput:
+    """Compute every number and figure of the report.
+
+    Parameters
+    ----------
+    fast : bool
+        Shorter plant-scale runs (160 s instead of 400 s) and fewer figure variants; every
+        artefact is still produced (used by the test suite).
+    progress : callable, optional
+        Called with a short description before each stage.
+    """
+    from gluedose.report import _reproduce_figures as figs
+
+    say = progress or (lambda _msg: None)
+    doc: dict[str, Any] = {"fast": fast}
+    figures: dict[str, Any] = {}
+    base = load_scenario("paper-scale")
+    weak = base.override("disturbance.steps", [])  # Figs. 7-10: compound sine only
+    strong = base  # Figs. 11-12: plus the strong disturbance at t = 5 s
+
+    say("Fig. 4: tracking differentiators")
+    sig_t = np.arange(weak.run.steps) * weak.run.dt
+    from gluedose.simulation import scenario_signals
+
+    sig = scenario_signals(weak)
+    r_td, h0 = td_defaults(weak.time_scale, weak.run.dt)
+    tds = {
+        "Eq. (7) linear TD": td_trajectory("linear", sig.r, weak.run.dt, 12.0 / weak.time_scale),
+        "Eq. (8) sign TD": td_trajectory("sign", sig.r, weak.run.dt, r_td),
+        "Han's fhan TD": td_trajectory("fhan", sig.r, weak.run.dt, r_td, h0),
+    }
+    doc["fig4"] = {
+        name: {
+            "rms_v1_minus_clean": float(np.sqrt(np.mean((v1 - sig.r_clean) ** 2))),
+            "max_abs_v2": float(np.max(np.abs(v2))),
+        }
+        for name, (v1, v2, _) in tds.items()
+    }
+    doc["fig4_params"] = {"fhan_r": r_td, "fhan_h0": h0, "linear_r": 12.0 / weak.time_scale}
+    figures["fig4"] = figs.fig4(sig_t, sig.r, sig.r_clean, tds)
+
+    say("Fig. 7: SMC parameter selection Con1-Con5")
+    cons = {name: record(weak, "paper-compound", p) for name, p in CON_SETS.items()}
+    doc["fig7"] = {}
+    for name, rec in cons.items():
+        servo = simulate(weak, "paper-compound", CON_SETS[name], servo=True)
+        m = compute_metrics(rec.result, servo)
+        doc["fig7"][name] = {**CON_SETS[name], **{k: m[k] for k in
+                             ("iae", "overshoot_pct", "settling_time", "peak_abs_u", "verdict")}}
+    figures["fig7"] = figs.fig7(cons, CON_SETS)
+
+    say("Fig. 8-10: tracking, NNSO estimate, sliding surface")
+    recs = {k: record(weak, k) for k in PAPER_KINDS}
+    doc["paper_scale"] = {}
+    for k, rec in recs.items():
+        servo = simulate(weak, k, servo=True)
+        doc["paper_scale"][k] = compute_metrics(rec.result, servo)
+        doc["paper_scale"][k]["tracking_error_to_td_after_1s"] = _tracking_error_after(rec)
+    figures["fig8"] = figs.fig8(recs)
+    nns = {name: record(weak, "paper-compound", p) for name, p in NN_SETS.items()}
+    doc["fig9"] = {name: {"params": NN_SETS[name], **_f_stats(rec)} for name, rec in nns.items()}
+    figures["fig9"] = figs.fig9(nns)
+    figures["fig10"] = figs.fig10(recs["paper-compound"])
+    doc["fig10"] = {
+        "max_abs_s_after_1s": float(
+            np.max(np.abs(recs["paper-compound"].s_hat[recs["paper-compound"].result.t >= 1]))
+        )
+    }
+
+    say("Fig. 11-12: strong disturbance at t = 5 s")
+    recs_strong = {k: record(strong, k) for k in PAPER_KINDS}
+    doc["paper_scale_strong"] = {
+        k: {**compute_metrics(rec.result), "tracking_error_to_td_after_1s":
+            _tracking_error_after(rec)}
+        for k, rec in recs_strong.items()
+    }
+    nn_strong = {"NN1": recs_strong["paper-compound"],
+                 "NN4": record(strong, "paper-compound", NN_SETS["NN4"])}
+    doc["fig12"] = {name: _f_stats(rec) for name, rec in nn_strong.items()}
+    figures["fig11"] = figs.fig11(recs_strong)
+    figures["fig12"] = figs.fig12(nn_strong)
+
+    say("the same controllers on the true dead-time plant")
+    true_plant = weak.override("plant.model", "transfer-function")
+    doc["paper_scale_true_plant"] = {}
+    true_recs = {}
+    for k in PAPER_KINDS:
+        true_recs[k] = record(true_plant, k)
+        doc["paper_scale_true_plant"][k] = compute_metrics(true_recs[k].result)
+    figures["true_plant"] = figs.true_plant(true_recs)
+
+    say("step size and sign checks")
+    doc["step_size"] = {}
+    for label, dt, extra in (
+        ("euler_1ms", 0.001, {}),
+        ("euler_2ms", 0.002, {}),
+        ("current_10ms", 0.01, {"discretisation": "current"}),
+    ):
+        res = simulate(weak.override("run.dt", dt), "paper-compound", extra)
+        doc["step_size"][label] = {"dt": dt, "verdict": compute_metrics(res)["verdict"],
+                                   "diverged_at": res.diverged_at}
+    res = simulate(weak, "paper-compound", {"paper_signs": True})
+    doc["paper_signs"] = {"diverged_at": res.diverged_at}
+
+    kinds = [k for k in (*BASELINES, "adrc", "paper-compound", "improved")
+             if k in controller_kinds()]
+    doc["plant_kinds"] = kinds
+    runs: dict[str, list[ControllerRun]] = {}
+    for name in ("plant-scale", "plant-scale-noise"):
+        say(f"benchmark {name}")
+        sc = load_scenario(name)
+        if fast:
+            sc = sc.override("run.duration", 160.0).override("disturbance.steps",
+                                                             [{"time": 120.0, "size": 5.0}])
+        runs[name] = [evaluate(sc, k) for k in kinds]
+        key = name.replace("-", "_")
+        doc[key] = {r.kind: r.metrics for r in runs[name]}
+        figures[key] = figs.plant_comparison(runs[name], sc)
+    figures["pump_command"] = figs.pump_command(doc)
+    doc["findings"] = findings(doc)
+    return ReproduceOutput(doc, figures, runs)
+
+
+def _best_baseline(doc: dict[str, Any], key: str) -> tuple[str, float]:
+    rows = {k: v["iae"] for k, v in doc[key].items() if k in BASELINES}
+    best = min(rows, key=lambda k: rows[k])
+    return best, rows[best]
+
+
+def findings(doc: dict[str, Any]) -> dict[str, Any]:
+    """The headline numbers, each read from the computed document."""
+    pc = doc["paper_scale"]["paper-compound"]
+    f: dict[str, Any] = {
+        "paper_peak_u": pc["peak_abs_u"],
+        "paper_steady_u": float(np.nan),
+        "paper_tracking_error": pc["tracking_error_to_td_after_1s"],
+        "paper_verdict": pc["verdict"],
+        "true_plant_diverged_at": doc["paper_scale_true_plant"]["paper-compound"]["diverged_at"],
+        "true_plant_verdict": doc["paper_scale_true_plant"]["paper-compound"]["verdict"],
+        "nn1_max_abs_fhat": doc["fig9"]["NN1"]["max_abs_fhat"],
+        "nn1_explained_pct": doc["fig9"]["NN1"]["explained_pct"],
+        "nn4_explained_pct": doc["fig9"]["NN4"]["explained_pct"],
+        "pump_span_hz": 50.0,
+        "paper_peak_u_over_pump_span": pc["peak_abs_u"] / 50.0,
+        "euler_2ms_verdict": doc["step_size"]["euler_2ms"]["verdict"],
+        "paper_signs_diverged_at": doc["paper_signs"]["diverged_at"],
+    }
+    f.pop("paper_steady_u")
+    best, best_iae = _best_baseline(doc, "plant_scale")
+    f["plant_scale_best_baseline"] = best
+    f["plant_scale_best_baseline_iae"] = best_iae
+    ps = doc["plant_scale"]
+    f["plant_scale_paper_compound_verdict"] = ps["paper-compound"]["verdict"]
+    f["plant_scale_paper_compound_iae"] = ps["paper-compound"]["iae"]
+    f["plant_scale_paper_compound_saturation"] = ps["paper-compound"]["saturation_fraction"]
+    f["plant_scale_adrc_iae"] = ps["adrc"]["iae"]
+    f["plant_scale_lower_bound"] = ps[best]["iae_lower_bound"]
+    if "improved" in ps:
+        f["plant_scale_improved_iae"] = ps["improved"]["iae"]
+        f["plant_scale_improved_ratio"] = ps["improved"]["iae"] / best_iae
+        f["plant_scale_improved_overshoot"] = ps["improved"]["overshoot_pct"]
+        _, nbest_iae = _best_baseline(doc, "plant_scale_noise")
+        f["plant_scale_noise_improved_ratio"] = doc["plant_scale_noise"]["improved"]["iae"] / (
+            nbest_iae
+        )
+    return f

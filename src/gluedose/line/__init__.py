@@ -1,0 +1,130 @@
+"""The dosing line around the flow loop: belt weighers, ratio setpoints, mixing station.
+
+References
+----------
+.. [P] P. Wang, C. Zhang, L. Zhu, C. Wang, "Improved active disturbance rejection control of a
+   particleboard glue mixing and dosing system", Algorithms 12 (2019) 259, section 2, Figs. 1–3.
+
+Modules: :mod:`~gluedose.line._dosing` (belt weigher, setpoint formula, preview, pump and
+flowmeter), :mod:`~gluedose.line._recipe` (raw materials, glue recipes),
+:mod:`~gluedose.line._station` (barrels, valves, cases, batch sequencer, alarms),
+:mod:`~gluedose.line._scenario` (TOML schema and loader), :mod:`~gluedose.line._simulate`
+(the shift), :mod:`~gluedose.line._output` (line.json and plots).
+"""
+
+from gluedose.line._dosing import (
+    MAX_HZ,
+    OPERATING_HZ,
+    U_MAX,
+    U_MIN,
+    BeltChange,
+    BeltConfig,
+    BeltSignals,
+    PumpCurve,
+    belt_mass_flow,
+    belt_signals,
+    dry_mass_flow,
+    glue_flow_setpoint,
+    mean_tracking_delay,
+)
+from gluedose.line._output import line_summary, write_line_outputs
+from gluedose.line._recipe import (
+    MATERIAL_DEFAULTS,
+    RAW_MATERIALS,
+    GlueRecipe,
+    RawMaterial,
+    default_material,
+    default_materials,
+)
+from gluedose.line._scenario import (
+    BUILTIN_LINE_SCENARIOS,
+    ControllerConfig,
+    LayerConfig,
+    LineScenario,
+    RecipeChange,
+    RunConfig,
+    load_line_scenario,
+    parse_line_scenario,
+    resolve_line_scenario,
+)
+from gluedose.line._simulate import (
+    LayerMetrics,
+    LayerRun,
+    LineResult,
+    LineRun,
+    resin_metrics,
+    simulate_line,
+)
+from gluedose.line._station import (
+    FAULT_KINDS,
+    LAYERS,
+    Alarm,
+    CaseCommands,
+    CaseConfig,
+    CaseSensors,
+    Fault,
+    MixingStation,
+    Refill,
+    SequencerConfig,
+    SequencerState,
+    StationConfig,
+    Step,
+    physics_step,
+    read_sensors,
+    sequencer_step,
+)
+
+__all__ = [
+    "BUILTIN_LINE_SCENARIOS",
+    "FAULT_KINDS",
+    "LAYERS",
+    "MATERIAL_DEFAULTS",
+    "MAX_HZ",
+    "OPERATING_HZ",
+    "RAW_MATERIALS",
+    "U_MAX",
+    "U_MIN",
+    "Alarm",
+    "BeltChange",
+    "BeltConfig",
+    "BeltSignals",
+    "CaseCommands",
+    "CaseConfig",
+    "CaseSensors",
+    "ControllerConfig",
+    "Fault",
+    "GlueRecipe",
+    "LayerConfig",
+    "LayerMetrics",
+    "LayerRun",
+    "LineResult",
+    "LineRun",
+    "LineScenario",
+    "MixingStation",
+    "PumpCurve",
+    "RawMaterial",
+    "RecipeChange",
+    "Refill",
+    "RunConfig",
+    "SequencerConfig",
+    "SequencerState",
+    "StationConfig",
+    "Step",
+    "belt_mass_flow",
+    "belt_signals",
+    "default_material",
+    "default_materials",
+    "dry_mass_flow",
+    "glue_flow_setpoint",
+    "line_summary",
+    "load_line_scenario",
+    "mean_tracking_delay",
+    "parse_line_scenario",
+    "physics_step",
+    "read_sensors",
+    "resin_metrics",
+    "resolve_line_scenario",
+    "sequencer_step",
+    "simulate_line",
+    "write_line_outputs",
+]
