@@ -84,7 +84,8 @@ def test_printed_signs_of_eq33_diverge_within_half_a_second(paper_scale):
 
 
 def test_euler_observer_diverges_at_two_milliseconds(paper_scale):
-    res = simulate(paper_scale.override("run.dt", 0.002), "paper-compound")
+    res = simulate(paper_scale.override("run.dt", 0.002), "paper-compound",
+                   {"discretisation": "euler"})
     assert res.diverged_at is not None
 
 

@@ -20,7 +20,8 @@ Parameters (``[controller]`` keys)
 ----------------------------------
 c1, c2, kg, switching_gain, boundary_layer, paper_signs
     The sliding-mode law (:mod:`gluedose.controllers._smc_law`).
-beta, eps, centres, rho, eta, kappa, discretisation ("euler" | "current"),
+beta, eps, centres, rho, eta, kappa, discretisation ("euler" | "current"; default euler up to
+dt = EULER_MAX_DT = 1 ms, current above),
 nn_law ("paper" | "normalised"), nn_inject ("all" | "third"), nn_delta
     The NNSO (:mod:`gluedose.controllers._nnso`).
 coefficients ("printed" | "model")
@@ -64,6 +65,12 @@ from gluedose.controllers._smc_law import NS_SIZE, smc_law, smc_params
 from gluedose.controllers._td import TD_CODES, read_td, td_step
 from gluedose.errors import ConfigError
 from gluedose.plants import PAPER_PRINTED_A, PAPER_PRINTED_B, LinearModel
+
+#: Largest sample time [s] at which the default observer discretisation is forward Euler (the
+#: paper integrates in Simulink; Euler at its gains is stable up to ≈ 1.3 ms and diverges from
+#: 1.4 ms). Above it the default is the digital current estimator (exact ZOH prediction), so that
+#: what fails on a slower-sampled real plant is the control design, not the integration rule.
+EULER_MAX_DT = 1e-3
 
 #: [P] §4 defaults.
 PAPER_C1, PAPER_C2, PAPER_KG = 50.0, 15.0, 150.0
@@ -180,7 +187,9 @@ def build_paper_compound(params: Mapping[str, Any], ctx: DesignContext) -> Contr
     nonnegative_param("[controller].eta", eta)
     kappa = rd.number("kappa", PAPER_KAPPA)
     nonnegative_param("[controller].kappa", kappa)
-    method = rd.choice("discretisation", "euler", tuple(METHODS))
+    method = rd.choice(
+        "discretisation", "euler" if ctx.dt <= EULER_MAX_DT else "current", tuple(METHODS)
+    )
     law = rd.choice("nn_law", "paper", LAWS)
     inject = rd.choice("nn_inject", "all", INJECT)
     delta = rd.positive("nn_delta", 1e-3)

@@ -161,9 +161,9 @@ def run_reproduce(
     sig = scenario_signals(weak)
     r_td, h0 = td_defaults(weak.time_scale, weak.run.dt)
     tds = {
-        "Eq. (7) linear TD": td_trajectory("linear", sig.r, weak.run.dt, 12.0 / weak.time_scale),
-        "Eq. (8) sign TD": td_trajectory("sign", sig.r, weak.run.dt, r_td),
-        "Han's fhan TD": td_trajectory("fhan", sig.r, weak.run.dt, r_td, h0),
+        "linear_eq7": td_trajectory("linear", sig.r, weak.run.dt, 12.0 / weak.time_scale),
+        "sign_eq8": td_trajectory("sign", sig.r, weak.run.dt, r_td),
+        "fhan": td_trajectory("fhan", sig.r, weak.run.dt, r_td, h0),
     }
     doc["fig4"] = {
         name: {
@@ -228,8 +228,8 @@ def run_reproduce(
     say("step size and sign checks")
     doc["step_size"] = {}
     for label, dt, extra in (
-        ("euler_1ms", 0.001, {}),
-        ("euler_2ms", 0.002, {}),
+        ("euler_1ms", 0.001, {"discretisation": "euler"}),
+        ("euler_2ms", 0.002, {"discretisation": "euler"}),
         ("current_10ms", 0.01, {"discretisation": "current"}),
     ):
         res = simulate(weak.override("run.dt", dt), "paper-compound", extra)

@@ -346,9 +346,10 @@ def classify(t: Any, r_clean: Any, y: Any, *, diverged_at: float | None = None,
 
     1. ``diverged`` if the run was stopped early (`diverged_at` is not None);
     2. ``stable`` if the late error (:func:`late_error`) is ≤ tol;
-    3. ``limit-cycle`` if, in the late window of the final level, the error y − r_clean changes
+    3. ``limit-cycle`` if, in the second half of the final level, the error y − r_clean changes
        sign at least 3 times (exact zeros skipped) and its peak-to-peak exceeds 2·tol: a sustained
-       oscillation such as a relay cycle on the pump limits;
+       oscillation such as a relay cycle on the pump limits (half a level rather than the late
+       window, so that a cycle slower than the late window is still seen);
     4. ``not-settled`` otherwise (slow drift, offset, or a slow oscillation).
 
     The final level is the last one of the data; the run was not stopped early, so it ran for the
@@ -396,7 +397,7 @@ def classify(t: Any, r_clean: Any, y: Any, *, diverged_at: float | None = None,
     if late_error(ts, r, yy, fraction) <= tol:
         return "stable"
     start, stop = _levels(edges, ts.size)[-1]
-    err = (yy - r)[_late_start(start, stop, _fraction(fraction)):stop]
+    err = (yy - r)[_late_start(start, stop, 0.5):stop]
     signs = np.sign(err)
     signs = signs[signs != 0]
     changes = int(np.count_nonzero(signs[1:] != signs[:-1]))

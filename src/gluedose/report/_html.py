@@ -63,14 +63,19 @@ def num(doc: Mapping[str, Any], key: str, fmt: str = ".3g", unit: str = "") -> s
     )
 
 
-def figure(fig: Figure, caption: str) -> str:
-    """A figure as an embedded PNG with its caption (the figure is closed)."""
+def png_bytes(fig: Figure, dpi: int = 100) -> bytes:
+    """Render ``fig`` as PNG and release it."""
     import matplotlib.pyplot as plt
 
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
+    fig.savefig(buf, format="png", dpi=dpi)
     plt.close(fig)
-    data = base64.b64encode(buf.getvalue()).decode("ascii")
+    return buf.getvalue()
+
+
+def figure(png: bytes, caption: str) -> str:
+    """A PNG embedded as a data URI, with its caption."""
+    data = base64.b64encode(png).decode("ascii")
     return (
         f'<figure><img alt="{esc(caption)}" src="data:image/png;base64,{data}">'
         f"<figcaption>{caption}</figcaption></figure>"
