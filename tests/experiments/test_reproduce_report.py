@@ -34,7 +34,8 @@ def test_report_is_self_contained(report):
     _, _, page = report
     assert page.count('src="data:image/png;base64,') >= len(FIGURES)
     assert not re.search(r'src="(?!data:)', page)
-    assert "http://" not in page and "https://" not in page
+    assert "http://" not in page
+    assert "https://" not in page
 
 
 def test_every_number_in_the_report_is_read_from_metrics_json(report):

@@ -231,7 +231,8 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
     body.append(
         "<h3>Readings of the paper</h3><ul>"
         "<li>Eq. (33) as printed (ê = yd − x̂) puts a pole at +kg; we use e = x̂ − yd as in "
-        "Eq. (32), with a(x̂) compensated; <code>paper_signs = true</code> reproduces the print.</li>"
+        "Eq. (32), with a(x̂) compensated; <code>paper_signs = true</code> reproduces the "
+        "print.</li>"
         "<li>Eq. (25) read as the gradient law Ŵᵀ' = −η (C(A−LC)⁻¹)ᵀ ỹ σ(x̂)ᵀ − κ|ỹ|Ŵᵀ; RBF "
         "input x̂ with centres c_j·[1, 1, 1].</li>"
         "<li>The plant is simulated with the exact Eq. (5) coefficients; the controllers use the "
