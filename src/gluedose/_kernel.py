@@ -65,3 +65,15 @@ numba.core.config.CACHE_DIR = str(CACHE_DIR)
 def kernel(func: F) -> F:
     """Compile ``func`` as a gluedose kernel (nopython, cached on disk, GIL released)."""
     return numba.njit(cache=True, nogil=True)(func)  # type: ignore[no-any-return]
+
+
+def leaf_kernel(func: F) -> F:
+    """A kernel that callers inline at numba-IR level (``inline="always"``).
+
+    For the small equation kernels a kind's update kernel composes (TD, observer, NN, law,
+    plant, actuator): inlining lets numba drop the reference counting of the array views they
+    take and costs little compile time. Kind update kernels and the batch loop stay
+    :func:`kernel`, so each kind compiles once and the dispatch does not inline them all.
+    Measured on paper-compound: 414 → ≈ 260 ns per update.
+    """
+    return numba.njit(cache=True, nogil=True, inline="always")(func)  # type: ignore[no-any-return]

@@ -31,10 +31,10 @@ import math
 
 import numpy as np
 
-from gluedose._kernel import kernel
+from gluedose._kernel import leaf_kernel
 
 
-@kernel
+@leaf_kernel
 def fal(e: float, alpha: float, delta: float) -> float:
     """Han's power function with a linear zone, fal(e, α, δ) [H09]."""
     # [H09]:  fal(e, α, δ) = e / δ^(1−α)          for |e| <= δ
@@ -44,7 +44,7 @@ def fal(e: float, alpha: float, delta: float) -> float:
     return abs(e) ** alpha * np.sign(e)
 
 
-@kernel
+@leaf_kernel
 def eso_step(
     z: np.ndarray,
     y: float,

@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from gluedose._kernel import kernel
+from gluedose._kernel import leaf_kernel
 from gluedose.errors import ConfigError
 
 N_NEURONS = 9
@@ -109,7 +109,7 @@ LAWS = ("paper", "normalised")
 INJECT = ("all", "third")
 
 
-@kernel
+@leaf_kernel
 def rbf_activations(xh: np.ndarray, centres: np.ndarray, rho: float, sigma: np.ndarray) -> None:
     """Gaussian activations of the RBF hidden layer, Eq. (13) of [P], written into ``sigma``."""
     # Eq. (13), centres c_j·[1, 1, 1]:  σ_j = exp(−‖x̂ − c_j·[1,1,1]‖² / (2ρ²))
@@ -120,7 +120,7 @@ def rbf_activations(xh: np.ndarray, centres: np.ndarray, rho: float, sigma: np.n
         sigma[j] = math.exp(-d2 / (2.0 * rho * rho))
 
 
-@kernel
+@leaf_kernel
 def rbf_output(w_hat: np.ndarray, sigma: np.ndarray, out: np.ndarray) -> None:
     """Network output Ŵᵀσ(x̂), Eq. (14)-(15) of [P], written into ``out`` (f̂ = out[2])."""
     # Eq. (15):  out_i = Σ_j Ŵ[j, i]·σ_j
@@ -132,7 +132,7 @@ def rbf_output(w_hat: np.ndarray, sigma: np.ndarray, out: np.ndarray) -> None:
         out[i] = acc
 
 
-@kernel
+@leaf_kernel
 def nn_weight_update(
     w_hat: np.ndarray,
     g: np.ndarray,
@@ -153,7 +153,7 @@ def nn_weight_update(
             w_hat[k] += h * (-eta * g[i] * y_tilde * sigma[j] - leak * w_hat[k])
 
 
-@kernel
+@leaf_kernel
 def nn_adapt(q: np.ndarray, z: np.ndarray, y_tilde: float) -> None:
     """Adapt Ŵ with ỹ and the activations of the previous estimate (Eq. 25, law of ``q``)."""
     sigma = z[NZ_SIGMA : NZ_SIGMA + N_NEURONS]
@@ -175,7 +175,7 @@ def nn_adapt(q: np.ndarray, z: np.ndarray, y_tilde: float) -> None:
     )
 
 
-@kernel
+@leaf_kernel
 def nn_evaluate(q: np.ndarray, z: np.ndarray) -> None:
     """Evaluate σ(x̂) and w = Ŵᵀσ(x̂) at the current estimate (Eq. 13-15)."""
     sigma = z[NZ_SIGMA : NZ_SIGMA + N_NEURONS]
@@ -183,7 +183,7 @@ def nn_evaluate(q: np.ndarray, z: np.ndarray) -> None:
     rbf_output(z[NZ_W : NZ_W + 3 * N_NEURONS], sigma, z[NZ_OUT : NZ_OUT + N_STATES])
 
 
-@kernel
+@leaf_kernel
 def nnso_start(q: np.ndarray, z: np.ndarray, y: float) -> None:
     """Initialise the NNSO at the first sample: x̂ = [y, 0, 0], Ŵ = 0, σ and w evaluated."""
     z[:] = 0.0
@@ -191,7 +191,7 @@ def nnso_start(q: np.ndarray, z: np.ndarray, y: float) -> None:
     nn_evaluate(q, z)
 
 
-@kernel
+@leaf_kernel
 def nnso_euler_step(q: np.ndarray, z: np.ndarray, y: float, u: float) -> float:
     """Observer Eq. (17) of [P] and law Eq. (25), one forward-Euler step; return ỹ."""
     xh = z[NZ_XH : NZ_XH + N_STATES]
@@ -215,7 +215,7 @@ def nnso_euler_step(q: np.ndarray, z: np.ndarray, y: float, u: float) -> float:
     return y_tilde
 
 
-@kernel
+@leaf_kernel
 def nnso_current_step(q: np.ndarray, z: np.ndarray, y: float, u: float) -> float:
     """Observer Eq. (17) of [P] as a digital current estimator [FPW98]; return ỹ."""
     xh = z[NZ_XH : NZ_XH + N_STATES]
@@ -246,7 +246,7 @@ def nnso_current_step(q: np.ndarray, z: np.ndarray, y: float, u: float) -> float
     return y_tilde
 
 
-@kernel
+@leaf_kernel
 def nnso_step(q: np.ndarray, z: np.ndarray, y: float, u: float) -> float:
     """Advance the NNSO by one sample with the method of ``q``; return ỹ."""
     if q[NQ_METHOD] == 1.0:

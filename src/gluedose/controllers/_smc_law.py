@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gluedose._kernel import kernel
+from gluedose._kernel import leaf_kernel
 
 # Parameter block of the law (offsets inside the block):
 NS_C1, NS_C2, NS_KG = 0, 1, 2
@@ -48,13 +48,13 @@ NS_B = 10
 NS_SIZE = 11
 
 
-@kernel
+@leaf_kernel
 def sat(x: float) -> float:
     """Saturation to [−1, 1]."""
     return min(1.0, max(-1.0, x))
 
 
-@kernel
+@leaf_kernel
 def smc_law(
     ps: np.ndarray,
     xh: np.ndarray,

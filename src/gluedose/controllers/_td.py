@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from gluedose._kernel import kernel
+from gluedose._kernel import leaf_kernel
 from gluedose.controllers._registry import DesignContext, ParamReader
 from gluedose.errors import ConfigError
 
@@ -44,7 +44,7 @@ TD_FHAN, TD_LINEAR, TD_SIGN = 0.0, 1.0, 2.0
 TD_CODES = {"fhan": TD_FHAN, "linear": TD_LINEAR, "sign": TD_SIGN}
 
 
-@kernel
+@leaf_kernel
 def td_linear_step(v: np.ndarray, yd: float, r: float, h: float) -> float:
     """Advance the linear discrete TD of Eq. (7) of [P] by one step; return acc."""
     # Eq. (7):  x1(k+1) = x1(k) + h·x2(k)
@@ -55,7 +55,7 @@ def td_linear_step(v: np.ndarray, yd: float, r: float, h: float) -> float:
     return acc
 
 
-@kernel
+@leaf_kernel
 def td_sign_step(v: np.ndarray, yd: float, r: float, h: float) -> float:
     """Advance the sign TD of Eq. (8) of [P] by one forward-Euler step; return acc."""
     # Eq. (8):  ẋ1 = x2,   ẋ2 = −r·sign(x1 − yd + x2|x2|/(2r));   forward Euler over h
@@ -65,7 +65,7 @@ def td_sign_step(v: np.ndarray, yd: float, r: float, h: float) -> float:
     return acc
 
 
-@kernel
+@leaf_kernel
 def fhan(x1: float, x2: float, r: float, h0: float) -> float:
     """Han's discrete time-optimal control synthesis function fhan [H09, §III-A]."""
     # [H09]:  d = r·h0²,  a0 = h0·x2,  y = x1 + a0,  a1 = √(d(d + 8|y|))
@@ -83,7 +83,7 @@ def fhan(x1: float, x2: float, r: float, h0: float) -> float:
     return -r * (a / d) * fsg_a - r * np.sign(a) * (1.0 - fsg_a)
 
 
-@kernel
+@leaf_kernel
 def td_fhan_step(v: np.ndarray, yd: float, r: float, h0: float, h: float) -> float:
     """Advance Han's discrete TD by one step [H09, §III-A]; return acc = fh."""
     # [H09]:  fh = fhan(v1(k) − yd(k), v2(k), r, h0)
@@ -94,7 +94,7 @@ def td_fhan_step(v: np.ndarray, yd: float, r: float, h0: float, h: float) -> flo
     return acc
 
 
-@kernel
+@leaf_kernel
 def td_step(code: float, v: np.ndarray, yd: float, r: float, h0: float, h: float) -> float:
     """Advance the TD selected by ``code`` (TD_FHAN, TD_LINEAR, TD_SIGN); return acc."""
     if code == TD_LINEAR:

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from gluedose._kernel import kernel
+from gluedose._kernel import leaf_kernel
 
 
-@kernel
+@leaf_kernel
 def actuator_limit(u: float, u_prev: float, u_min: float, u_max: float, du_max: float) -> float:
     """Input the pump really applies.
 

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import tf2ss
 
-from gluedose._kernel import kernel
+from gluedose._kernel import leaf_kernel
 from gluedose._validation import positive_param
 from gluedose.plants._model import LinearModel
 
@@ -33,7 +33,7 @@ from gluedose.plants._model import LinearModel
 P_N, P_D, P_NBUF, P_HEADER = 0, 1, 2, 3
 
 
-@kernel
+@leaf_kernel
 def plant_output(p: np.ndarray, x: np.ndarray) -> float:
     """Sampled output y_k = C x_k of the exact ZOH plant (strictly proper, no feed-through)."""
     n = int(p[P_N])
@@ -44,7 +44,7 @@ def plant_output(p: np.ndarray, x: np.ndarray) -> float:
     return y
 
 
-@kernel
+@leaf_kernel
 def plant_advance(p: np.ndarray, x: np.ndarray, v: float) -> None:
     """Advance one sample: x_{k+1} = Φ x_k + Γ0 v_{k−D} + Γ1 v_{k−D−1} (module docstring)."""
     n = int(p[P_N])
@@ -59,18 +59,27 @@ def plant_advance(p: np.ndarray, x: np.ndarray, v: float) -> None:
     phi0 = P_HEADER
     g0 = phi0 + n * n
     g1 = g0 + n
-    # x_{k+1} = Φ x_k + Γ0 v_{k−D} + Γ1 v_{k−D−1}; tiny n: unrolled into a small stack copy
+    # x_{k+1} = Φ x_k + Γ0 v_{k−D} + Γ1 v_{k−D−1}
+    # (orders up to 3 read the old state into scalars: no allocation in the hot loop)
     if n == 1:
         x[0] = p[phi0] * x[0] + p[g0] * va + p[g1] * vb
-        return
-    old = np.empty(n)
-    for i in range(n):
-        old[i] = x[i]
-    for i in range(n):
-        acc = p[g0 + i] * va + p[g1 + i] * vb
-        for j in range(n):
-            acc += p[phi0 + i * n + j] * old[j]
-        x[i] = acc
+    elif n == 2:
+        a0, a1 = x[0], x[1]
+        x[0] = p[phi0] * a0 + p[phi0 + 1] * a1 + p[g0] * va + p[g1] * vb
+        x[1] = p[phi0 + 2] * a0 + p[phi0 + 3] * a1 + p[g0 + 1] * va + p[g1 + 1] * vb
+    elif n == 3:
+        a0, a1, a2 = x[0], x[1], x[2]
+        for i in range(3):
+            r = phi0 + 3 * i
+            x[i] = (p[r] * a0 + p[r + 1] * a1 + p[r + 2] * a2
+                    + p[g0 + i] * va + p[g1 + i] * vb)
+    else:
+        old = x[:n].copy()
+        for i in range(n):
+            acc = p[g0 + i] * va + p[g1 + i] * vb
+            for j in range(n):
+                acc += p[phi0 + i * n + j] * old[j]
+            x[i] = acc
 
 
 def phase_variables(plant: DiscretePlant, x: np.ndarray) -> np.ndarray:
