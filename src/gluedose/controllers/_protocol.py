@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from math import isfinite
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -103,9 +104,15 @@ class KernelController:
 
     def update(self, measurement: float, setpoint: float) -> float:
         """Compute u[k]; raise InvalidSignalError (state unchanged) on a non-finite input."""
-        y = finite_signal("measurement", measurement)
-        r = finite_signal("setpoint", setpoint)
-        return float(self._update(self._p, self._x, y, r))
+        try:  # fast path of the runtime's hot loop; finite_signal words the error
+            y, r = float(measurement), float(setpoint)
+            ok = isfinite(y) and isfinite(r)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            finite_signal("measurement", measurement)
+            finite_signal("setpoint", setpoint)
+        return self._update(self._p, self._x, y, r)  # type: ignore[no-any-return]
 
     def track(self, u_applied: float) -> None:
         """Tell the controller the input that was really applied at this sample."""
