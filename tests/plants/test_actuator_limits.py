@@ -14,7 +14,8 @@ finite = st.floats(-1e9, 1e9, allow_nan=False, allow_infinity=False)
 def test_applied_input_is_within_limits_and_rate(u, prev, rate):
     ua = actuator_limit(u, prev, -15.0, 35.0, rate)
     assert -15.0 <= ua <= 35.0
-    assert abs(ua - prev) <= rate * (1 + 1e-12) or ua in (-15.0, 35.0)
+    # prev ± rate is rounded once: allow one ulp of prev
+    assert abs(ua - prev) <= rate + math.ulp(prev) or ua in (-15.0, 35.0)
 
 
 @given(u=finite, prev=finite)
