@@ -14,7 +14,7 @@ from gluedose.experiments.reproduce import run_reproduce
 from gluedose.report._html import png_bytes
 from gluedose.report._reproduce_report import build_report
 
-STAGES = 9
+STAGES = 10
 
 
 def add_parser(sub: Any) -> None:

@@ -116,7 +116,8 @@ def rbf_activations(xh: np.ndarray, centres: np.ndarray, rho: float, sigma: np.n
     for j in range(centres.shape[0]):
         d2 = 0.0
         for i in range(xh.shape[0]):
-            d2 += (xh[i] - centres[j]) ** 2
+            dx = xh[i] - centres[j]
+            d2 += dx * dx
         sigma[j] = math.exp(-d2 / (2.0 * rho * rho))
 
 

@@ -24,6 +24,7 @@ from gluedose.controllers._paper_compound import NON_INERT_NN_PARAMS, X_FHAT, X_
 from gluedose.controllers._protocol import X_COMMON
 from gluedose.controllers._td import td_defaults, td_trajectory
 from gluedose.experiments.benchmark import ControllerRun, evaluate
+from gluedose.experiments.robustness import plot_robustness, robustness
 from gluedose.metrics import compute_metrics
 from gluedose.plants import (
     PAPER_PRINTED_A,
@@ -37,6 +38,8 @@ from gluedose.simulation import Scenario, SimulationResult, load_scenario, simul
 X_YD = X_COMMON + 3  # yd used at this sample, the same slot in every ADRC-family kind
 
 PAPER_KINDS = ("paper-compound", "adrc", "smc")
+ROBUSTNESS_KINDS = ("smith-pi", "improved")
+ROBUSTNESS_SAMPLES, ROBUSTNESS_SAMPLES_FAST = 200, 8
 BASELINES = ("pi-simc", "pid-simc", "smith-pi")
 CON_SETS: dict[str, dict[str, float]] = {
     "Con1": {"c1": 50.0, "c2": 15.0, "kg": 150.0},  # the paper's choice
@@ -253,6 +256,14 @@ def run_reproduce(
         doc[key] = {r.kind: r.metrics for r in runs[name]}
         figures[key] = figs.plant_comparison(runs[name], sc)
     figures["pump_command"] = figs.pump_command(doc)
+
+    say("robustness: Monte Carlo of the plant around the model")
+    doc["robustness"] = {}
+    samples = ROBUSTNESS_SAMPLES_FAST if fast else ROBUSTNESS_SAMPLES
+    for kind in [k for k in ROBUSTNESS_KINDS if k in kinds]:
+        rep = robustness(load_scenario("plant-scale"), kind, samples)
+        doc["robustness"][kind] = {k: v for k, v in rep.items() if k != "rows"}
+        figures[f"robustness_{kind}"] = plot_robustness(rep)
     doc["findings"] = findings(doc)
     return ReproduceOutput(doc, figures, runs)
 

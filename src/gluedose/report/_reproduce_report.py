@@ -219,6 +219,20 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
     body.append("<h3>The pump command each controller needs</h3>")
     body.append(figure(figures["pump_command"], "Peak computed |u| (log scale) against the "
                        "pump's 0-50 Hz span; on plant-scale the actuator clips it."))
+    if doc.get("robustness"):
+        body.append("<h3>Robustness: the true plant around the controller's model</h3>")
+        body.append("<p>Plant-scale with the dead time ×[0.7, 1.3], the gain ×[0.8, 1.2] and "
+                    "each time constant ×[0.8, 1.2] (uniform, seeded) plus the 8 corners; the "
+                    "controller keeps the nominal model. Pass: verdict stable, every level "
+                    "ends within 2.5 % of its step (clean servo run), servo overshoot ≤ 10 %."
+                    "</p>")
+        rob_cols = (("samples", "random samples", "d"), ("failures", "failing samples", "d"),
+                    ("worst_iae", "worst IAE", ".1f"),
+                    ("iae_at_tau_plus30_gain_plus20", "IAE at τ+30 %, gain+20 %", ".1f"),
+                    ("max_overshoot_pct", "max overshoot %", ".2f"))
+        body.append(table(doc, "robustness", list(doc["robustness"]), rob_cols))
+        for kind in doc["robustness"]:
+            body.append(figure(figures[f"robustness_{kind}"], f"Robustness of {esc(kind)}."))
     body.append(
         "<h3>Reading the comparison fairly</h3><p>The baselines are as plants tune them: SIMC "
         "rules from the model with τc = θ, back-calculation anti-windup, PID derivative on the "
