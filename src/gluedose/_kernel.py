@@ -62,6 +62,37 @@ CACHE_DIR = _cache_dir()
 numba.core.config.CACHE_DIR = str(CACHE_DIR)
 
 
+_BLAS: Any = None
+
+
+def single_threaded_blas() -> Any:
+    """Context limiting BLAS to one thread, for the tiny matrices of model discretisation.
+
+    With a multi-threaded OpenBLAS and a busy core, a 3×3 ``scipy.linalg.expm`` was measured at
+    8 ms instead of 15 µs (thread hand-off latency); the sweep's own threads keep every core
+    busy, so discretisation would dominate a sweep. threadpoolctl switches BLAS threading off
+    for the duration of the ``with`` block only.
+    """
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
+
+
+def with_single_threaded_blas(func: F) -> F:
+    """Decorator: run ``func`` inside :func:`single_threaded_blas`."""
+    import functools
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        with single_threaded_blas():
+            return func(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
 def kernel(func: F) -> F:
     """Compile ``func`` as a gluedose kernel (nopython, cached on disk, GIL released)."""
     return numba.njit(cache=True, nogil=True)(func)  # type: ignore[no-any-return]

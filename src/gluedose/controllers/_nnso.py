@@ -70,7 +70,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from gluedose._kernel import leaf_kernel
+from gluedose._kernel import leaf_kernel, with_single_threaded_blas
 from gluedose.errors import ConfigError
 
 N_NEURONS = 9
@@ -290,6 +290,7 @@ def _ackermann_current(phi: np.ndarray, c: np.ndarray, poles: np.ndarray) -> np.
     return np.asarray(alpha @ np.linalg.solve(obs, unit))
 
 
+@with_single_threaded_blas
 def nnso_design(
     *,
     a: tuple[float, float, float],

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.linalg import expm
 from scipy.signal import tf2ss
 
-from gluedose._kernel import leaf_kernel
+from gluedose._kernel import leaf_kernel, single_threaded_blas
 from gluedose._validation import positive_param
 from gluedose.plants._model import LinearModel
 
@@ -157,9 +157,10 @@ def discretise(model: LinearModel, dt: float) -> DiscretePlant:
         e = expm(aug * t)
         return e[:n, :n], e[:n, n]
 
-    phi, _ = phi_gamma(h)
-    phi_a, gamma0 = phi_gamma(h - theta)
-    _, gth = phi_gamma(theta)
+    with single_threaded_blas():
+        phi, _ = phi_gamma(h)
+        phi_a, gamma0 = phi_gamma(h - theta)
+        _, gth = phi_gamma(theta)
     gamma1 = phi_a @ gth
     nbuf = d + 2
     params = np.concatenate(

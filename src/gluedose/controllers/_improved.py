@@ -1,0 +1,411 @@
+"""Kind ``improved``: the paper's TD + NN observer + SMC, made to work on the real dead-time plant.
+
+DOCSTRING-PLACEHOLDER
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from gluedose._kernel import kernel
+from gluedose.controllers._improved_bank import (
+    BH_NOMINAL,
+    S_D,
+    S_J,
+    SB,
+    U_A0,
+    U_A1,
+    U_B,
+    U_CURVE,
+    U_FACTORS,
+    U_K,
+    U_O,
+    U_XS,
+    bank_design,
+    bank_grid,
+    bank_observe,
+    bank_predict,
+    bank_select,
+    unit_offset,
+)
+from gluedose.controllers._improved_surface import surface_smc_law
+from gluedose.controllers._protocol import X_COMMON, ControllerSpec
+from gluedose.controllers._registry import DesignContext, ParamReader, register_kind
+from gluedose.controllers._simc import half_rule
+from gluedose.errors import ConfigError
+from gluedose.plants import LinearModel, discretise, plant_advance
+
+# ---- parameter vector p: header ------------------------------------------------------------
+P_DT = 0  # sample time h [s]
+P_ULO_PLAN, P_UHI_PLAN = 1, 2  # limits the surface is designed for (pump limits − plan margin)
+P_ULO, P_UHI = 3, 4  # limits the output is clipped to (pump limits − clip margin)
+P_V_EPS = 5  # smallest |V±| the surface is given [input units]
+P_K_SW = 6  # switching gain K of the boundary layer [input units] (inf: linear reaching)
+P_C_T = 7  # surface tail rate c_t [1/s]
+P_K_S = 8  # reaching rate k_s [1/s]
+P_SP_THRESHOLD = 9  # setpoint filter: step threshold [output units]
+P_SP_ALPHA = 10  # setpoint filter: 1 − exp(−h/T_f)
+P_TOLERANCE = 11  # bank: consistency tolerance ρ (relative)
+P_FLOOR = 12  # bank: consistency floor, as a fraction of the last setpoint step (squared)
+P_HYST = 13  # bank: selection hysteresis, as a fraction of the last setpoint step
+P_GATE = 14  # bank: learning-gate rate, as a fraction of |Δr|/τ1
+P_TAU1 = 15  # dominant lag τ1 of the nominal model [s]
+P_ADAPT = 16  # 1: the network selects the unit; 0: the nominal unit always (NN off)
+P_REF, P_REF_END = 17, 18  # parameter slice of the reference model (gate)
+P_XREF, P_XREF_END = 19, 20  # state slice of the reference model
+P_REF_O = 21  # O = [C; CA] of the reference model (2×2)
+P_REF_K = 25  # static gain of the reference model
+P_BANK = 26  # offset of the bank block in p
+P_SIZE = 27
+
+# ---- state vector x ------------------------------------------------------------------------
+# x[0], x[1]: applied / computed u of the previous sample (protocol)
+X_STARTED = X_COMMON  # 0 until the first update
+X_ACTIVE = X_COMMON + 1  # index of the unit the law uses at this sample
+X_RBAR = X_COMMON + 2  # TD output r̄ (filtered setpoint) [output units]
+X_DIR = X_COMMON + 3  # sign of the last setpoint step (+1 up, −1 down, 0 none yet)
+X_STEP = X_COMMON + 4  # size |Δr̄| of the last setpoint step [output units]
+X_GATE = X_COMMON + 5  # learning gate in [0, 1]
+X_TRANSITION = X_COMMON + 6  # 1 from a setpoint step until its response has passed
+X_OPENED = X_COMMON + 7  # 1 once the gate has opened in the current transition
+X_YP = X_COMMON + 8  # predicted output ŷp one dead time ahead (active unit) [output units]
+X_VP = X_COMMON + 9  # predicted rate dŷp/dt [output units/s]
+X_SIGMA = X_COMMON + 10  # sliding variable σ
+X_ULAW = X_COMMON + 11  # law output before the clip [input units]
+X_DHAT = X_COMMON + 12  # total disturbance d̂ of the active unit [input units]
+X_WREF = X_COMMON + 13  # input of the reference model at this sample
+X_SWITCHES = X_COMMON + 14  # number of unit changes so far
+X_R0 = X_COMMON + 15  # r̄ at the first sample (the reference model sees r̄ − r̄0)
+X_HEAD = X_COMMON + 16  # first slot of the reference model's state
+
+
+@kernel
+def setpoint_filter(
+    rbar: float, r: float, threshold: float, alpha: float
+) -> tuple[float, float]:
+    """TD step: filtered setpoint r̄ and the setpoint step taken now (0 if none).
+
+    A change larger than ``threshold`` is a setpoint step and passes at once (the transition
+    is arranged by the sliding surface); smaller ones are interference and are low-passed:
+    r̄ ← r̄ + α·(r − r̄), α = 1 − exp(−h/T_f), the exact sampled first-order filter.
+    """
+    if abs(r - rbar) > threshold:
+        return r, r - rbar
+    return rbar + alpha * (r - rbar), 0.0
+
+
+@kernel
+def improved_update(p: np.ndarray, x: np.ndarray, y: float, r: float) -> float:
+    """One sample of kind ``improved`` (module docstring); return u_k.
+
+    Order: the learning gate from the reference model; every unit of the bank advances with
+    the applied u_{k−1} = x[0] and y_k; the TD filters r_k; the network selects a unit; its
+    prediction one dead time ahead enters the sliding-mode law; u_k is clipped to the limits.
+    """
+    base = int(p[P_BANK])
+    pr = p[int(p[P_REF]) : int(p[P_REF_END])]
+    xr = x[int(p[P_XREF]) : int(p[P_XREF_END])]
+    start = x[X_STARTED] == 0.0
+    gate = 0.0
+    if start:
+        x[X_STARTED] = 1.0
+        x[X_RBAR] = y
+        x[X_R0] = y
+        x[X_ACTIVE] = p[base + BH_NOMINAL]
+    else:
+        plant_advance(pr, xr, x[X_WREF])
+        step = x[X_STEP]
+        if step > 0.0:
+            # gate = clip(|v_ref|/v_g − 1, 0, 1),  v_g = rate·|Δr|/τ1
+            v_ref = p[P_REF_O + 2] * xr[0] + p[P_REF_O + 3] * xr[1]
+            gate = min(1.0, max(0.0, abs(v_ref) * p[P_TAU1] / (p[P_GATE] * step) - 1.0))
+    x[X_GATE] = gate
+    bank_observe(p, x, base, y, x[0], gate, start)
+
+    # TD: setpoint filter; a step opens a transition
+    rbar, jump = setpoint_filter(x[X_RBAR], r, p[P_SP_THRESHOLD], p[P_SP_ALPHA])
+    if jump != 0.0:
+        x[X_DIR] = 1.0 if jump > 0.0 else -1.0
+        x[X_STEP] = abs(jump)
+        x[X_TRANSITION] = 1.0
+        x[X_OPENED] = 0.0
+    elif x[X_TRANSITION] != 0.0:
+        if gate > 0.0:
+            x[X_OPENED] = 1.0
+        elif x[X_OPENED] != 0.0:
+            x[X_TRANSITION] = 0.0
+    x[X_RBAR] = rbar
+    x[X_WREF] = (rbar - x[X_R0]) / p[P_REF_K]
+
+    # NN: which candidate plant the law acts for
+    a = int(x[X_ACTIVE])
+    if p[P_ADAPT] != 0.0:
+        step = x[X_STEP]
+        chosen = bank_select(
+            p,
+            x,
+            base,
+            a,
+            x[X_TRANSITION] != 0.0,
+            x[X_DIR],
+            rbar,
+            p[P_TOLERANCE],
+            (p[P_FLOOR] * step) ** 2,
+            p[P_HYST] * step,
+        )
+        if chosen != a:
+            x[X_SWITCHES] += 1.0
+            a = chosen
+            x[X_ACTIVE] = a
+    o = unit_offset(p, base, a)
+    yp, vp = bank_predict(p, x, base, a)
+    d_hat = x[int(p[o + U_XS]) + S_D]
+
+    # SMC on the time-optimal surface, in the input relative to the target's equilibrium:
+    #   w* = r̄/k,  V± = u_plan± + d̂ − w*,  u = w* + v − d̂
+    k = p[o + U_K]
+    w_star = rbar / k
+    eps = p[P_V_EPS]
+    v_lo = min(p[P_ULO_PLAN] + d_hat - w_star, -eps)
+    v_hi = max(p[P_UHI_PLAN] + d_hat - w_star, eps)
+    c = o + U_CURVE
+    v, sigma = surface_smc_law(
+        yp - rbar,
+        vp,
+        v_lo,
+        v_hi,
+        p[o + U_A0],
+        p[o + U_A1],
+        p[o + U_B],
+        p[c],
+        p[c + 1],
+        p[c + 2],
+        p[c + 3],
+        p[P_C_T],
+        p[P_K_S],
+        p[P_K_SW],
+    )
+    u_law = w_star + v - d_hat
+    u = min(p[P_UHI], max(p[P_ULO], u_law))
+    x[X_YP] = yp
+    x[X_VP] = vp
+    x[X_SIGMA] = sigma
+    x[X_ULAW] = u_law
+    x[X_DHAT] = d_hat
+    x[0] = u
+    x[1] = u
+    return u
+
+
+# ---- defaults (tuning rules, module docstring) -----------------------------------------------
+BANDWIDTH_TIMES_DEAD_TIME = 2.0
+OBSERVER_PER_BANDWIDTH = 1.0
+TAIL_PER_BANDWIDTH = 2.0
+REACHING_PER_BANDWIDTH = 1.0
+MIN_DEAD_TIME_SAMPLES = 20
+PLAN_MARGIN = 0.03
+CLIP_MARGIN = 0.01
+SETPOINT_THRESHOLD = 0.01
+NN_SPAN = (0.2, 0.2, 0.3)
+NN_POINTS = (3, 3, 5)
+NN_TOLERANCE = 2.0
+NN_FLOOR = 5e-4
+NN_HYSTERESIS = 5e-3
+NN_GATE = 0.05
+
+
+def _reduced_model(model: LinearModel) -> tuple[float, float, float, float]:
+    """(k, τ1, τ2, θ) of the model reduced to two lags plus dead time by the half rule."""
+    k, lags, theta = half_rule(model, 2)
+    tau1, tau2 = lags
+    if not tau2 > 0.0:
+        raise ConfigError(
+            f"kind 'improved' needs a model with at least two real lags, got den={list(model.den)}"
+        )
+    if not k > 0.0:
+        raise ConfigError(f"kind 'improved' needs a positive static gain, got {k!r}")
+    return k, tau1, tau2, theta
+
+
+def _limits(ctx: DesignContext, margin: float) -> tuple[float, float]:
+    span = ctx.u_max - ctx.u_min
+    if not math.isfinite(span):
+        return ctx.u_min, ctx.u_max
+    return ctx.u_min + margin * span, ctx.u_max - margin * span
+
+
+@register_kind(
+    "improved",
+    "time-optimal sliding surface within the pump limits + candidate-plant NN observer "
+    "with delayed input and prediction + setpoint TD",
+)
+def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerSpec:
+    """Spec of kind ``improved``; every default follows a rule of the module docstring."""
+    rd = ParamReader("improved", params)
+    k, tau1, tau2, theta = _reduced_model(ctx.model)
+    h = ctx.dt
+    theta_eff = max(theta, MIN_DEAD_TIME_SAMPLES * h)
+    omega = rd.positive("bandwidth", BANDWIDTH_TIMES_DEAD_TIME / theta_eff)
+    omega_o = rd.positive("observer_bandwidth", OBSERVER_PER_BANDWIDTH * omega)
+    c_t = rd.positive("tail_rate", TAIL_PER_BANDWIDTH * omega)
+    k_s = rd.positive("reaching_rate", REACHING_PER_BANDWIDTH * omega)
+    plan_margin = rd.number("plan_margin", PLAN_MARGIN)
+    clip_margin = rd.number("clip_margin", CLIP_MARGIN)
+    if not 0.0 <= clip_margin <= plan_margin < 0.5:
+        raise ConfigError(
+            "[controller] (kind 'improved') needs 0 <= clip_margin <= plan_margin < 0.5, got "
+            f"clip_margin={clip_margin!r}, plan_margin={plan_margin!r}"
+        )
+    span = ctx.u_max - ctx.u_min
+    bounded = math.isfinite(span)
+    threshold = rd.number(
+        "setpoint_threshold", SETPOINT_THRESHOLD * k * span if bounded else 0.0
+    )
+    if not threshold >= 0.0:
+        raise ConfigError(f"[controller].setpoint_threshold must be >= 0, got {threshold!r}")
+    t_f = rd.positive("setpoint_filter_time", tau1)
+    adapt = rd.boolean("nn", True)
+    nn_span = rd.vector("nn_span", NN_SPAN, 3)
+    points = rd.vector("nn_points", tuple(float(n) for n in NN_POINTS), 3)
+    memory = rd.positive("nn_memory", tau1)
+    tolerance = rd.number("nn_tolerance", NN_TOLERANCE)
+    if not tolerance >= 0.0:
+        raise ConfigError(f"[controller].nn_tolerance must be >= 0, got {tolerance!r}")
+    rd.done()
+    if any(n != int(n) for n in points):
+        raise ConfigError(f"[controller].nn_points must be whole numbers, got {list(points)}")
+    npts = [int(n) for n in points]
+    if theta == 0.0:
+        npts[2] = 1  # no dead time: every delay factor gives the same unit
+    factors = bank_grid((nn_span[0], nn_span[1], nn_span[2]), (npts[0], npts[1], npts[2]))
+    if not adapt:
+        factors = [(1.0, 1.0, 1.0)]
+
+    ulo_plan, uhi_plan = _limits(ctx, plan_margin)
+    ulo, uhi = _limits(ctx, clip_margin)
+    # reference model (the learning gate): nominal lags, the shortest candidate dead time
+    t_min = min(f[2] for f in factors)
+    ref_model = LinearModel((k,), (tau1 * tau2, tau1 + tau2, 1.0), theta * t_min)
+    ref = discretise(ref_model, h)
+    from scipy.signal import tf2ss
+
+    a_ss, _, c_ss, _ = tf2ss(np.asarray(ref_model.num), np.asarray(ref_model.den))
+    ref_o = np.vstack([c_ss, c_ss @ a_ss])
+
+    x_ref = X_HEAD
+    x_bank = x_ref + ref.state_size
+    p_ref = P_SIZE
+    p_bank = p_ref + ref.params.size
+    bank = bank_design(
+        gain=k,
+        tau1=tau1,
+        tau2=tau2,
+        theta=theta,
+        dt=h,
+        omega_o=omega_o,
+        memory=memory,
+        factors=factors,
+        p_base=p_bank,
+        x_base=x_bank,
+    )
+    head = np.zeros(P_SIZE)
+    head[P_DT] = h
+    head[[P_ULO_PLAN, P_UHI_PLAN, P_ULO, P_UHI]] = ulo_plan, uhi_plan, ulo, uhi
+    head[P_V_EPS] = 1e-3 * span if bounded else 1e-6
+    head[P_K_SW] = span if bounded else math.inf
+    head[[P_C_T, P_K_S]] = c_t, k_s
+    head[P_SP_THRESHOLD] = threshold
+    head[P_SP_ALPHA] = -math.expm1(-h / t_f)
+    head[[P_TOLERANCE, P_FLOOR, P_HYST, P_GATE]] = tolerance, NN_FLOOR, NN_HYSTERESIS, NN_GATE
+    head[P_TAU1] = tau1
+    head[P_ADAPT] = 1.0 if adapt else 0.0
+    head[[P_REF, P_REF_END]] = p_ref, p_bank
+    head[[P_XREF, P_XREF_END]] = x_ref, x_bank
+    head[P_REF_O : P_REF_O + 4] = ref_o.ravel()
+    head[P_REF_K] = k
+    head[P_BANK] = p_bank
+    pvec = np.concatenate([head, ref.params, bank.params])
+    used: dict[str, Any] = {
+        "reduced_model": {"gain": k, "tau1": tau1, "tau2": tau2, "dead_time": theta},
+        "bandwidth": omega,
+        "observer_bandwidth": omega_o,
+        "tail_rate": c_t,
+        "reaching_rate": k_s,
+        "rules": {
+            "bandwidth": "2/θ (θ >= 20·dt)",
+            "observer_bandwidth": "1·bandwidth",
+            "tail_rate": "2·bandwidth",
+            "reaching_rate": "1·bandwidth",
+            "plan/clip margins": "3 % / 1 % of the pump range",
+            "setpoint_threshold": "1 % of the output range k·(u_max − u_min)",
+            "setpoint_filter_time": "τ1",
+            "nn_memory": "τ1",
+        },
+        "plan_margin": plan_margin,
+        "clip_margin": clip_margin,
+        "plan_limits": [ulo_plan, uhi_plan],
+        "output_limits": [ulo, uhi],
+        "switching_gain": head[P_K_SW],
+        "setpoint_threshold": threshold,
+        "setpoint_filter_time": t_f,
+        "nn": adapt,
+        "nn_span": list(nn_span),
+        "nn_points": npts,
+        "nn_memory": memory,
+        "nn_tolerance": tolerance,
+        "nn_units": [list(f) for f in bank.factors],
+        **{f"nn_{key}": value for key, value in bank.report.items()},
+    }
+    size = x_bank + bank.state_size
+    return ControllerSpec("improved", improved_update, pvec, np.zeros(size), used)
+
+
+def improved_signals(spec: ControllerSpec, state: np.ndarray) -> dict[str, Any]:
+    """Decode a state snapshot of an ``improved`` controller into named internal signals.
+
+    Parameters
+    ----------
+    spec : ControllerSpec
+        The controller's spec (``KernelController.spec``).
+    state : numpy.ndarray
+        A snapshot (``KernelController.state``) taken after an ``update``.
+
+    Returns
+    -------
+    dict
+        ``r_bar`` (TD output), ``y_pred`` and ``ydot_pred`` (prediction one dead time ahead),
+        ``sigma``, ``u_law`` (before the clip), ``d_hat`` (active unit), ``gate``,
+        ``transition``, ``active`` (unit index), ``active_factors`` (g, c, t), ``switches``,
+        ``scores`` (J of every unit).
+    """
+    p = spec.params
+    base = int(p[P_BANK])
+    nu = int(p[base])
+    a = int(state[X_ACTIVE])
+    o = base + 3 + a * (len(p) and 0) if False else None  # noqa: F841 (kept simple below)
+    scores = []
+    for j in range(nu):
+        off = int(unit_offset(p, base, j))
+        scores.append(float(state[int(p[off + U_XS]) + S_J]))
+    off = int(unit_offset(p, base, a))
+    return {
+        "r_bar": float(state[X_RBAR]),
+        "y_pred": float(state[X_YP]),
+        "ydot_pred": float(state[X_VP]),
+        "sigma": float(state[X_SIGMA]),
+        "u_law": float(state[X_ULAW]),
+        "d_hat": float(state[X_DHAT]),
+        "gate": float(state[X_GATE]),
+        "transition": bool(state[X_TRANSITION]),
+        "active": a,
+        "active_factors": tuple(float(v) for v in p[off + U_FACTORS : off + U_FACTORS + 3]),
+        "switches": int(state[X_SWITCHES]),
+        "scores": scores,
+    }
+
+
+_ = (SB, U_O)  # re-exported layout names used by plotting code
