@@ -10,20 +10,19 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from scipy.signal import tf2ss
 
 from gluedose._kernel import kernel
 from gluedose.controllers._improved_bank import (
     BH_NOMINAL,
     S_D,
     S_J,
-    SB,
     U_A0,
     U_A1,
     U_B,
     U_CURVE,
     U_FACTORS,
     U_K,
-    U_O,
     U_XS,
     bank_design,
     bank_grid,
@@ -60,7 +59,8 @@ P_XREF, P_XREF_END = 19, 20  # state slice of the reference model
 P_REF_O = 21  # O = [C; CA] of the reference model (2×2)
 P_REF_K = 25  # static gain of the reference model
 P_BANK = 26  # offset of the bank block in p
-P_SIZE = 27
+P_SP_RELATIVE = 27  # setpoint filter: threshold as a fraction of the largest setpoint excursion
+P_SIZE = 28
 
 # ---- state vector x ------------------------------------------------------------------------
 # x[0], x[1]: applied / computed u of the previous sample (protocol)
@@ -80,7 +80,8 @@ X_DHAT = X_COMMON + 12  # total disturbance d̂ of the active unit [input units]
 X_WREF = X_COMMON + 13  # input of the reference model at this sample
 X_SWITCHES = X_COMMON + 14  # number of unit changes so far
 X_R0 = X_COMMON + 15  # r̄ at the first sample (the reference model sees r̄ − r̄0)
-X_HEAD = X_COMMON + 16  # first slot of the reference model's state
+X_EXCURSION = X_COMMON + 16  # largest |r̄ − r̄0| so far [output units]
+X_HEAD = X_COMMON + 17  # first slot of the reference model's state
 
 
 @kernel
@@ -127,7 +128,9 @@ def improved_update(p: np.ndarray, x: np.ndarray, y: float, r: float) -> float:
     bank_observe(p, x, base, y, x[0], gate, start)
 
     # TD: setpoint filter; a step opens a transition
-    rbar, jump = setpoint_filter(x[X_RBAR], r, p[P_SP_THRESHOLD], p[P_SP_ALPHA])
+    threshold = max(p[P_SP_THRESHOLD], p[P_SP_RELATIVE] * x[X_EXCURSION])
+    rbar, jump = setpoint_filter(x[X_RBAR], r, threshold, p[P_SP_ALPHA])
+    x[X_EXCURSION] = max(x[X_EXCURSION], abs(rbar - x[X_R0]))
     if jump != 0.0:
         x[X_DIR] = 1.0 if jump > 0.0 else -1.0
         x[X_STEP] = abs(jump)
@@ -210,6 +213,7 @@ MIN_DEAD_TIME_SAMPLES = 20
 PLAN_MARGIN = 0.03
 CLIP_MARGIN = 0.01
 SETPOINT_THRESHOLD = 0.01
+SETPOINT_THRESHOLD_UNBOUNDED = 0.05
 NN_SPAN = (0.2, 0.2, 0.3)
 NN_POINTS = (3, 3, 5)
 NN_TOLERANCE = 2.0
@@ -291,8 +295,6 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     t_min = min(f[2] for f in factors)
     ref_model = LinearModel((k,), (tau1 * tau2, tau1 + tau2, 1.0), theta * t_min)
     ref = discretise(ref_model, h)
-    from scipy.signal import tf2ss
-
     a_ss, _, c_ss, _ = tf2ss(np.asarray(ref_model.num), np.asarray(ref_model.den))
     ref_o = np.vstack([c_ss, c_ss @ a_ss])
 
@@ -319,6 +321,8 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     head[P_K_SW] = span if bounded else math.inf
     head[[P_C_T, P_K_S]] = c_t, k_s
     head[P_SP_THRESHOLD] = threshold
+    if not bounded and "setpoint_threshold" not in params:
+        head[P_SP_RELATIVE] = SETPOINT_THRESHOLD_UNBOUNDED
     head[P_SP_ALPHA] = -math.expm1(-h / t_f)
     head[[P_TOLERANCE, P_FLOOR, P_HYST, P_GATE]] = tolerance, NN_FLOOR, NN_HYSTERESIS, NN_GATE
     head[P_TAU1] = tau1
@@ -341,7 +345,8 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
             "tail_rate": "2·bandwidth",
             "reaching_rate": "1·bandwidth",
             "plan/clip margins": "3 % / 1 % of the pump range",
-            "setpoint_threshold": "1 % of the output range k·(u_max − u_min)",
+            "setpoint_threshold": "1 % of the output range k·(u_max − u_min); without pump limits "
+            "5 % of the largest setpoint excursion so far",
             "setpoint_filter_time": "τ1",
             "nn_memory": "τ1",
         },
@@ -386,7 +391,6 @@ def improved_signals(spec: ControllerSpec, state: np.ndarray) -> dict[str, Any]:
     base = int(p[P_BANK])
     nu = int(p[base])
     a = int(state[X_ACTIVE])
-    o = base + 3 + a * (len(p) and 0) if False else None  # noqa: F841 (kept simple below)
     scores = []
     for j in range(nu):
         off = int(unit_offset(p, base, j))
@@ -407,5 +411,3 @@ def improved_signals(spec: ControllerSpec, state: np.ndarray) -> dict[str, Any]:
         "scores": scores,
     }
 
-
-_ = (SB, U_O)  # re-exported layout names used by plotting code

@@ -69,7 +69,7 @@ from gluedose.controllers._improved_surface import modal_curve_coefficients
 from gluedose.controllers._nnso import _ackermann_current
 from gluedose.errors import ConfigError
 from gluedose.plants import DiscretePlant, LinearModel, discretise, plant_advance, plant_output
-from gluedose.plants._discrete import P_HEADER
+from gluedose.plants._discrete import P_HEADER, P_N, P_NBUF
 
 # Bank header (at p[base]):
 BH_N = 0  # number of units
@@ -91,7 +91,8 @@ U_PF, U_PFE, U_PD, U_PDE = 29, 30, 31, 32  # plant-kernel parameter slices: free
 U_XF, U_XD, U_XE = 33, 34, 35  # state slices: free model, delayed model (end)
 U_XS = 36  # start of the unit's observer state block
 U_FACTORS = 37  # g_j, c_j, t_j (reported; not used by the kernels)
-UB = 40
+U_XINF = 40  # x∞ (2) = (I − Φ)⁻¹Γ: steady state of the delay-free model at a unit input
+UB = 42
 
 # Observer state block of unit j, at x[p[unit + U_XS]]:
 S_ZETA = 0  # ζ (2): residual state (the plant state minus the delayed model's)
@@ -151,7 +152,7 @@ def bank_grid(
         if n % 2 == 0:
             raise ConfigError(f"bank axis needs an odd number of points (nominal inside), got {n}")
         axes.append(np.linspace(1.0 - s, 1.0 + s, n) if n > 1 else np.array([1.0]))
-    return [tuple(float(v) for v in f) for f in itertools.product(*axes)]
+    return [(float(g), float(c), float(t)) for g, c, t in itertools.product(*axes)]
 
 
 def bank_design(
@@ -241,9 +242,10 @@ def bank_design(
         blk[U_XE] = xoff
         blk[U_XS] = x_base + j * SB
         blk[U_FACTORS : U_FACTORS + 3] = g, c, t
+        blk[U_XINF : U_XINF + 2] = np.linalg.solve(np.eye(N_STATES) - phi, gam)
     params = np.concatenate([head, blocks.ravel(), *arrays])
     report = {
-        "units": nu,
+        "unit_count": nu,
         "observer_poles_rad_s": -omega_o,
         "score_memory_s": memory,
         "nominal_estimator_gain_M": blocks[nominal, U_M : U_M + 3].tolist(),
@@ -258,15 +260,16 @@ def unit_offset(p: np.ndarray, base: int, j: int) -> int:
 
 
 @kernel
-def steady_state(p: np.ndarray, o: int) -> tuple[float, float]:
-    """State ζ∞ = (I − Φ)⁻¹Γ of unit ``o``'s delay-free model held at a unit input."""
-    a = 1.0 - p[o + U_PHI]
-    b = -p[o + U_PHI + 1]
-    c = -p[o + U_PHI + 2]
-    d = 1.0 - p[o + U_PHI + 3]
-    det = a * d - b * c
-    g1, g2 = p[o + U_GAM], p[o + U_GAM + 1]
-    return (d * g1 - b * g2) / det, (-c * g1 + a * g2) / det
+def hold_input(pk: np.ndarray, xk: np.ndarray, v: float, s1: float, s2: float) -> None:
+    """Put a plant kernel (2 states) at rest under the input v held forever.
+
+    Uses the state layout of :mod:`gluedose.plants._discrete`: states x∞·v, every past input v.
+    """
+    n = int(pk[P_N])
+    xk[0] = s1 * v
+    xk[1] = s2 * v
+    for i in range(int(pk[P_NBUF])):
+        xk[n + 1 + i] = v
 
 
 @kernel
@@ -275,28 +278,31 @@ def bank_observe(
 ) -> None:
     """Advance every unit to this sample with the previous applied input and measurement y.
 
-    ``start`` initialises instead (bumpless from any steady output): models at rest, the
-    output explained as the steady response to a constant disturbance, d̂ = y/k_j and
-    ζ = ζ∞·d̂, and J_j = 0.
+    ``start`` initialises instead, bumpless from any steady operating point: the models at
+    rest under the applied input u0 = ``u_applied`` held forever (0 in a simulation; the
+    runtime tracks the manual output before it switches to automatic), the rest of the output
+    explained as a constant disturbance, d̂ = y/k_j − u0 with ζ = x∞·d̂, and J_j = 0.
     """
     nu = int(p[base + BH_N])
     lam = 1.0 - gate * (1.0 - p[base + BH_LAMBDA])
     for j in range(nu):
         o = unit_offset(p, base, j)
         s = int(p[o + U_XS])
-        if start:
-            dh = y / p[o + U_K]
-            ss1, ss2 = steady_state(p, o)
-            x[s + S_ZETA] = ss1 * dh
-            x[s + S_ZETA + 1] = ss2 * dh
-            x[s + S_D] = dh
-            x[s + S_J] = 0.0
-            x[s + S_RES] = 0.0
-            continue
         pf = p[int(p[o + U_PF]) : int(p[o + U_PFE])]
         pd = p[int(p[o + U_PD]) : int(p[o + U_PDE])]
         xf = x[int(p[o + U_XF]) : int(p[o + U_XD])]
         xd = x[int(p[o + U_XD]) : int(p[o + U_XE])]
+        if start:
+            s1, s2 = p[o + U_XINF], p[o + U_XINF + 1]
+            hold_input(pf, xf, u_applied, s1, s2)
+            hold_input(pd, xd, u_applied, s1, s2)
+            dh = y / p[o + U_K] - u_applied
+            x[s + S_ZETA] = s1 * dh
+            x[s + S_ZETA + 1] = s2 * dh
+            x[s + S_D] = dh
+            x[s + S_J] = 0.0
+            x[s + S_RES] = 0.0
+            continue
         plant_advance(pf, xf, u_applied)
         plant_advance(pd, xd, u_applied)
         z1, z2, dh = x[s + S_ZETA], x[s + S_ZETA + 1], x[s + S_D]

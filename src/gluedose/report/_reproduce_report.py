@@ -62,7 +62,7 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
     )
     body.append(
         f"<li>With the true 3.73 s dead time instead of its first-order approximation, the same "
-        f"controller is {num(doc, f'{f}.true_plant_verdict', '')}"
+        f"controller's verdict is <b>{num(doc, f'{f}.true_plant_verdict', '')}</b>"
         + (f" at t = {num(doc, f'{f}.true_plant_diverged_at', '.3g', 's')}" if true_div else "")
         + ".</li>"
     )
@@ -75,12 +75,12 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
     )
     body.append(
         f"<li>The paper's gains need a forward-Euler step below ≈ 1.4 ms: at 2 ms the loop is "
-        f"{num(doc, f'{f}.euler_2ms_verdict', '')}. The printed signs of Eq. (33) diverge at "
+        f"<b>{num(doc, f'{f}.euler_2ms_verdict', '')}</b>. The printed signs of Eq. (33) diverge at "
         f"t = {num(doc, f'{f}.paper_signs_diverged_at', '.3g', 's')}.</li>"
     )
     body.append(
-        f"<li>On the plant-scale benchmark (pump limits) the paper's controller is "
-        f"{num(doc, f'{f}.plant_scale_paper_compound_verdict', '')} with IAE "
+        f"<li>On the plant-scale benchmark (pump limits) the paper's controller's verdict is "
+        f"<b>{num(doc, f'{f}.plant_scale_paper_compound_verdict', '')}</b>, with IAE "
         f"{num(doc, f'{f}.plant_scale_paper_compound_iae', '.1f')} and the pump on a limit "
         f"{num(doc, f'{f}.plant_scale_paper_compound_saturation', '.1%')} of the time; the best "
         f"baseline is {num(doc, f'{f}.plant_scale_best_baseline', '')} with IAE "
@@ -135,7 +135,7 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
         "surface. With the consistent reading of Eq. (33) the reaching law ṡ = −kg·ŝ makes a "
         "larger kg faster, not slower: Con3 (kg = 50) needs a peak |u| of "
         f"{num(doc, 'fig7.Con3.peak_abs_u', '.3g')}, Con1 {num(doc, 'fig7.Con1.peak_abs_u', '.3g')}"
-        f", and Con5 (kg = 600) is {num(doc, 'fig7.Con5.verdict', '')} at the 1 ms step "
+        f"; Con5 (kg = 600) ends <b>{num(doc, 'fig7.Con5.verdict', '')}</b> at the 1 ms step "
         "(kg·h is then too large for the discrete loop)."
     ))
 
