@@ -75,8 +75,8 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
     )
     body.append(
         f"<li>The paper's gains need a forward-Euler step below ≈ 1.4 ms: at 2 ms the loop is "
-        f"<b>{num(doc, f'{f}.euler_2ms_verdict', '')}</b>. The printed signs of Eq. (33) diverge at "
-        f"t = {num(doc, f'{f}.paper_signs_diverged_at', '.3g', 's')}.</li>"
+        f"<b>{num(doc, f'{f}.euler_2ms_verdict', '')}</b>. The printed signs of Eq. (33) "
+        f"diverge at t = {num(doc, f'{f}.paper_signs_diverged_at', '.3g', 's')}.</li>"
     )
     body.append(
         f"<li>On the plant-scale benchmark (pump limits) the paper's controller's verdict is "
