@@ -16,6 +16,7 @@ import numpy as np
 from gluedose._kernel import kernel
 from gluedose.controllers._adrc import adrc_update
 from gluedose.controllers._constant import constant_update
+from gluedose.controllers._improved import improved_update
 from gluedose.controllers._paper_compound import paper_compound_update
 from gluedose.controllers._pid import pid_update
 from gluedose.controllers._protocol import UpdateKernel
@@ -30,6 +31,7 @@ KERNEL_IDS: dict[UpdateKernel, int] = {
     paper_compound_update: 3,
     adrc_update: 4,
     smc_update: 5,
+    improved_update: 6,
 }
 
 
@@ -48,6 +50,8 @@ def controller_update(kid: int, p: np.ndarray, x: np.ndarray, y: float, r: float
         return adrc_update(p, x, y, r)
     if kid == 5:
         return smc_update(p, x, y, r)
+    if kid == 6:
+        return improved_update(p, x, y, r)
     return math.nan
 
 
