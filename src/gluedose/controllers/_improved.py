@@ -1,6 +1,188 @@
 """Kind ``improved``: the paper's TD + NN observer + SMC, made to work on the real dead-time plant.
 
-DOCSTRING-PLACEHOLDER
+References
+----------
+.. [P] P. Wang, C. Zhang, L. Zhu, C. Wang, "Improved active disturbance rejection control of a
+   particleboard glue mixing and dosing system", Algorithms 12 (2019) 259, §3.
+.. [H09] J. Han, "From PID to active disturbance rejection control", IEEE Trans. Industrial
+   Electronics 56 (2009) 900-906.
+.. [ZG14] S. Zhao, Z. Gao, "Modified active disturbance rejection control for time-delay
+   systems", ISA Transactions 53 (2014) 882-888.
+.. [NC07] J. E. Normey-Rico, E. F. Camacho, *Control of Dead-time Processes*, Springer 2007.
+.. [M65] D. T. Magill, "Optimal adaptive estimation of sampled stochastic processes", IEEE
+   Trans. Automatic Control 10 (1965) 434-439.
+.. [NB97] K. S. Narendra, J. Balakrishnan, "Adaptive control using multiple models", IEEE Trans.
+   Automatic Control 42 (1997) 171-187.
+.. [AF66] M. Athans, P. L. Falb, *Optimal Control*, McGraw-Hill 1966, ch. 7.
+.. [S91] J.-J. E. Slotine, W. Li, *Applied Nonlinear Control*, Prentice Hall 1991, §7.1-7.2.
+.. [S03] S. Skogestad, "Simple analytic rules for model reduction and PID controller tuning",
+   J. Process Control 13 (2003) 291-309 (the half rule).
+.. [AH06] K. J. Åström, T. Hägglund, *Advanced PID Control*, ISA 2006, §3.5 and ch. 5
+   (setpoint weighting/filtering, conditional integration, bumpless transfer).
+
+Structure (one sample; kernels in brackets)
+-------------------------------------------
+::
+
+    r ──TD──► r̄ ──────────────────────────────┐
+              (setpoint_filter)                ▼
+    y ──► NN observer: 75 candidate-plant ESOs fed u(t − θ_j)  ──► ŷp, dŷp/dt, d̂ of the
+          (bank_observe, bank_select, bank_predict)                selected unit, one dead
+                                                                   time ahead
+                                               ▼
+          SMC on the time-optimal surface within the pump limits (surface_smc_law) ──► u
+                                                                         clip ──► pump
+
+The paper's three parts are kept — a TD that shapes the setpoint, an NN-augmented observer of
+the state and the total disturbance, a sliding-mode law — and each is changed where the true
+plant (Eq. 4 with an exact 3.73 s dead time, pump limits u ∈ [−15, 35], a noisy flowmeter and a
+noisy setpoint) requires it:
+
+1. **Model: the plant with its dead time, not Eq. (5)/(6).** [P] designs for Eq. (5), where the
+   delay is a first-order lag; its observer then has a delay margin of ≈ 10 ms against 3.73 s
+   (shared/DESIGN.md §1). Here the controller's model is reduced to two lags plus dead time by
+   the half rule [S03] (exact for Eq. 4) and used in phase variables (y, ẏ):
+   ÿ = −a0·y − a1·ẏ + b·(u(t − θ) + d), a0 = 1/(τ1τ2), a1 = 1/τ1 + 1/τ2, b = k·a0.
+2. **Observer fed the delayed applied input, in predictor form.** Every observer integrates the
+   *applied* input delayed by its dead time, exactly (the ZOH plant kernels of
+   :mod:`gluedose.plants` with the fractional delay) [ZG14]; its extended state d̂ is an
+   integrating input disturbance, so a constant disturbance leaves no offset. The law acts on
+   the prediction one dead time ahead, x0 + e^(Aθ)·ζ + ∫e^(As)ds·B·d̂ — a Smith predictor
+   whose correction is the observer state [NC07] — so the loop the law sees has no dead time.
+3. **NN: a network of candidate plants instead of an RBF of the state.** The plant is known to
+   ±20 % in gain and lags and ±30 % in dead time, and which plant it is must be known within
+   ≈ 3 s of its first response (analysis below): no gradient law on the weights of an RBF of x̂
+   separates a delay error from a gain error in that time, and [P]'s is inert in any case
+   (|f̂| ≈ 4.5e−9, shared/DESIGN.md §1). The hidden units are 75 complete observers of the
+   candidates (gain × 0.8/1/1.2, lags × 0.8 … 1.2 in 5 steps, dead time × 0.7 … 1.3 in 5
+   steps); a unit's Gaussian activation exp(−N·J_j/2s²) of its forgotten residual energy J_j is
+   the likelihood of multiple-model estimation [M65] (a probabilistic neural network in the
+   reading of Specht 1990); the output is the unit chosen by the rule below. Learning is gated
+   to setpoint transitions, where the excitation is known and dominates; between them the J_j
+   are frozen, so a load disturbance (which every unit explains through its own d̂) teaches
+   nothing. Selection [NB97]: outside transitions, least J_j; during a transition, among the
+   units consistent with the data (J_j <= 3·min J + floor) the one predicting the largest
+   excursion towards the new setpoint — the cautious choice: the law brakes for the most
+   aggressive plant the data cannot yet rule out, so overshoot is never the price of not
+   knowing the plant. Details in :mod:`gluedose.controllers._improved_bank`.
+4. **SMC: a time-optimal sliding surface within the pump limits, boundary layer, equivalent
+   control.** [P]'s linear surface s = c1·e + c2·ė + ë with sign() ignores the limits (its
+   gains need |u| ≈ 3e6) and chatters. The surface here is the switching curve of the selected
+   model under the extreme pump input [AF66] — Han's fhan generalised from the double
+   integrator to the model's own overdamped dynamics and to asymmetric limits [H09] — with a
+   linear tail |ẏ| <= c_t·|e| at the target instead of its √ cusp, and the reaching law
+   v = v_eq − K·sat(σ/Φ) [S91]. Far from the target the pump is driven at its limit, then the
+   output is braked along the curve: the transition is time-optimal within the limits, which
+   is how the TD's "arrange the transition" survives. The disturbance estimate moves the
+   usable input range (V± = u_lim + d̂ − r̄/k) so the plan stays feasible under load.
+   Details in :mod:`gluedose.controllers._improved_surface`.
+5. **TD: a setpoint filter that passes steps and filters interference.** Since the surface
+   arranges the transition, the TD keeps the other job [P] §3.1 gives it: remove the noise of
+   the desired signal. Changes larger than 1 % of the output range are steps and pass at once;
+   smaller ones are low-passed with the dominant lag τ1 (setpoint filtering, [AH06] ch. 5).
+   fhan cannot do both: its linear zone r·h0² ties the noise band to the speed. Without it
+   the setpoint interference (σ = 0.1 every 0.4 s) reaches u through the law's local gain
+   (≈ 37) and TV(u) on plant-scale is ≈ 5100 instead of ≈ 620.
+6. **Actuator.** The surface is designed for the pump range less 3 % (plan margin) and the
+   output clipped 1 % inside the range (clip margin): the plan never asks for the limit, the
+   1-unit reserve is braking authority for the feedback, and no sample sits on a pump limit.
+   The observers integrate the applied input (``track``), so clipping, rate limits or manual
+   mode cannot wind anything up. The first sample starts bumpless from the tracked input.
+
+Analysis behind items 3 and 4 (plant-scale, rising edge 0 → 10)
+--------------------------------------------------------------
+* LP bound of the pump limits: 90.4 per rising and 104.0 per falling edge, 479.2 for the five
+  edges (dead time included). The servo run of this controller costs 489.3; the margins of
+  item 6 account for most of the difference.
+* Open-loop sensitivity of any plan this fast: the nominal time-optimal input applied to a
+  plant with 20 % shorter lags overshoots by 21.6 %, with the gain also +20 % by 45.9 %, at
+  every dead time. So the feedback must correct within the transition.
+* But it cannot see the difference in time: with the dead time +30 %, the gain +20 % and the
+  lags −20 %, the plant's output at t = 7.5 s (where the nominal plan brakes) is still *below*
+  the nominal model's. A two-plant LP — one input for both until t_d, then free — gives the
+  least nominal IAE of the edge with that corner plant held to <= 10 % overshoot: 90.1 for
+  t_d <= 5 s, 91.2 (6 s), 94.3 (7 s), 97.2 (8 s), 101.4 (10 s), 105.3 (12 s) and 152.4 if the
+  plants are never told apart (one robust plan). Hence a network that identifies the plant
+  from the first seconds of its response, and the cautious choice while it cannot.
+* Measured with ``nn = false`` (the nominal unit only, i.e. items 1, 2, 4-6 with a single
+  observer): 21.8 % overshoot with the lags −20 %, 23.6 % with the dead time +30 %, 36.3 % with
+  τ +30 % and gain +20 %, 65.8 % with τ +30 %, gain +20 % and lags −20 %, and limit cycles at all
+  four. With the network: 0.0 % at all eight corners of the box.
+
+Tuning rules (defaults; one set for every scenario, reported in ``parameters``)
+-------------------------------------------------------------------------------
+All from the controller's model (k, τ1, τ2, θ after the half rule), the pump limits and dt:
+
+=========================  ===================================  ===========================
+quantity                   rule                                 Eq. (4), dt = 0.01 s
+=========================  ===================================  ===========================
+bandwidth ω                2/θ (θ taken >= 20·dt)               0.536 rad/s
+observer bandwidth ω_o     ω (three estimator poles at −ω_o)    0.536 rad/s
+surface tail rate c_t      2·ω                                  1.07 1/s
+reaching rate k_s          ω                                    0.536 1/s
+switching gain K           u_max − u_min                        50
+plan / clip margins        3 % / 1 % of u_max − u_min           [−13.5, 33.5] / [−14.5, 34.5]
+setpoint step threshold    1 % of k·(u_max − u_min)             0.5
+setpoint filter time T_f   τ1                                   12.37 s
+candidate box              gain ±20 % (3), lags ±20 % (5),      75 units
+                           dead time ±30 % (5)
+score memory T_J           τ1                                   12.37 s
+consistency                J_j <= 3·min J + (5e−4·|Δr|)²
+selection hysteresis       5e−3·|Δr| [output units]
+learning gate              |ẏ_ref| > 0.05·|Δr|/τ1, reference
+                           model: nominal lags, dead time 0.7·θ
+=========================  ===================================  ===========================
+
+|Δr| is the last setpoint step. Without pump limits the surface reduces to its linear tail, K
+to a linear reaching law, the margins vanish and the step threshold becomes 5 % of the largest
+setpoint excursion so far. The candidate box is the design's uncertainty specification (the
+robustness box of issue 6), not a fit to a scenario. The constants were searched, each alone
+around the others, on plant-scale, plant-scale-noise, the eight corners of the box and 16-40
+random plants in it: ω_o·θ ∈ {1, 1.5, 2, 2.5, 3}, c_t·θ ∈ {2, 3, 4, 6, 8}, k_s·θ ∈ {1, 1.5,
+2, 3}, plan margin {2, 3, 5} %, clip margin {0.5, 1, 2} %, T_J ∈ {2.5, 5, 8.85, 10, 12.37} s,
+tolerance ρ ∈ {0.5, 1, 2, 4} (the consistency factor is 1 + ρ), floor, and points per axis
+(gain {3, 5}, lags {3, 5}, dead time {3, 5, 7}). The choice is flat: nominal IAE 517-535 over
+the whole range of ω_o, and the corners plus 16 random plants stayed <= 5.4 % overshoot for
+every value tried; ω_o·θ = 3 buys 8 IAE for 2.4 × the noise TV(u). Five points on the lag
+axis instead of three took the worst of the 16 worst random plants (of 300) from 8.6 % to
+3.7 % overshoot, for 3 IAE and 85 TV(u) on plant-scale.
+
+Parameters (``[controller]`` keys)
+----------------------------------
+bandwidth, observer_bandwidth, tail_rate, reaching_rate
+    ω, ω_o, c_t, k_s [rad/s] (defaults: the rules above).
+plan_margin, clip_margin
+    Fractions of the pump range, 0 <= clip_margin <= plan_margin < 0.5.
+setpoint_threshold, setpoint_filter_time
+    TD: step threshold [output units], filter time constant [s].
+nn
+    ``false``: the nominal unit only (the network off).
+nn_span, nn_points
+    Half-widths (gain, lags, dead time) of the candidate box and odd numbers of points.
+nn_memory, nn_tolerance
+    T_J [s] and ρ.
+
+State layout (read a controller's ``state`` snapshot; :func:`improved_signals` decodes it)
+------------------------------------------------------------------------------------------
+``x[0]``, ``x[1]`` applied / computed u of the previous sample; ``X_STARTED`` (2);
+``X_ACTIVE`` (3) index of the unit in use (``parameters["nn_units"]`` lists its factors);
+``X_RBAR`` (4) TD output r̄; ``X_DIR`` (5), ``X_STEP`` (6) sign and size of the last setpoint
+step; ``X_GATE`` (7) learning gate; ``X_TRANSITION`` (8); ``X_YP`` (10), ``X_VP`` (11)
+predicted output and rate one dead time ahead; ``X_SIGMA`` (12) sliding variable; ``X_ULAW``
+(13) law output before the clip; ``X_DHAT`` (14) total disturbance of the active unit [input
+units]; ``X_SWITCHES`` (16) number of unit changes. Unit j's observer block (ζ1, ζ2, d̂, J,
+residual) is at ``p[unit + U_XS]`` (layout ``S_*`` of :mod:`gluedose.controllers._improved_bank`).
+
+Limits of the design
+--------------------
+In the main run (with the disturbance) the output at the end of a level is off by more than
+2.5 % of the step at about 2 % of the plants of the box (4-5 of 200 random ones, worst ≈ 0.33
+at τ +30 %, gain +20 %, lags −20 %): that is the compound-sine disturbance, not the servo
+response (the servo runs end within 2e−4 everywhere, 108 plants checked); with a 4.85 s
+dead time even ideal cancellation d̂(t − θ) leaves ≈ 0.68 of the 0.1425 rad/s component and
+≈ 0.28 of the 0.0575 rad/s one. At the paper's own time scale (paper-scale: 2 s levels, no
+limits) no controller settles. A setpoint change smaller than the step threshold is followed
+with the time constant τ1.
 """
 
 from __future__ import annotations
@@ -14,6 +196,7 @@ from scipy.signal import tf2ss
 
 from gluedose._kernel import kernel
 from gluedose.controllers._improved_bank import (
+    BH_N,
     BH_NOMINAL,
     S_D,
     S_J,
@@ -215,7 +398,7 @@ CLIP_MARGIN = 0.01
 SETPOINT_THRESHOLD = 0.01
 SETPOINT_THRESHOLD_UNBOUNDED = 0.05
 NN_SPAN = (0.2, 0.2, 0.3)
-NN_POINTS = (3, 3, 5)
+NN_POINTS = (3, 5, 5)
 NN_TOLERANCE = 2.0
 NN_FLOOR = 5e-4
 NN_HYSTERESIS = 5e-3
@@ -348,7 +531,11 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
             "setpoint_threshold": "1 % of the output range k·(u_max − u_min); without pump limits "
             "5 % of the largest setpoint excursion so far",
             "setpoint_filter_time": "τ1",
+            "nn_units": "gain ±20 % (3), lags ±20 % (5), dead time ±30 % (5) around the model",
             "nn_memory": "τ1",
+            "nn_consistency": "J_j <= (1 + nn_tolerance)·min J + (5e-4·|Δr|)²",
+            "nn_hysteresis": "5e-3·|Δr|",
+            "nn_gate": "|dy_ref/dt| > 0.05·|Δr|/τ1 (nominal lags, dead time 0.7·θ)",
         },
         "plan_margin": plan_margin,
         "clip_margin": clip_margin,
@@ -389,7 +576,7 @@ def improved_signals(spec: ControllerSpec, state: np.ndarray) -> dict[str, Any]:
     """
     p = spec.params
     base = int(p[P_BANK])
-    nu = int(p[base])
+    nu = int(p[base + BH_N])
     a = int(state[X_ACTIVE])
     scores = []
     for j in range(nu):
