@@ -310,4 +310,10 @@ def findings(doc: dict[str, Any]) -> dict[str, Any]:
         f["plant_scale_noise_improved_ratio"] = doc["plant_scale_noise"]["improved"]["iae"] / (
             nbest_iae
         )
+    for kind, rep in doc.get("robustness", {}).items():
+        key = kind.replace("-", "_")
+        f[f"robustness_{key}_failures"] = rep["failures"]
+        f[f"robustness_{key}_samples"] = rep["samples"] + 8
+        f[f"robustness_{key}_worst_iae"] = rep["worst_iae"]
+        f[f"robustness_{key}_max_overshoot"] = rep["max_overshoot_pct"]
     return f

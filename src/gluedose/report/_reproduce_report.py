@@ -97,6 +97,15 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
             f"plant-scale-noise {num(doc, f'{f}.plant_scale_noise_improved_ratio', '.3f')} × the "
             f"best baseline.</li>"
         )
+    for kind in doc.get("robustness", {}):
+        key = kind.replace("-", "_")
+        body.append(
+            f"<li>Robustness of <code>{esc(kind)}</code> (dead time ±30 %, gain ±20 %, time "
+            f"constants ±20 %): {num(doc, f'{f}.robustness_{key}_failures', 'd')} of "
+            f"{num(doc, f'{f}.robustness_{key}_samples', 'd')} plants fail the pass criteria; "
+            f"worst IAE {num(doc, f'{f}.robustness_{key}_worst_iae', '.1f')}, worst servo "
+            f"overshoot {num(doc, f'{f}.robustness_{key}_max_overshoot', '.2f', '%')}.</li>"
+        )
     body.append("</ul>")
 
     body.append("<h2>The paper's figures, regenerated (paper-scale, Eq. (5) model)</h2>")
