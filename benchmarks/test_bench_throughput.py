@@ -23,6 +23,8 @@ from gluedose.simulation._batch import BatchCase, closed_loop_rows, prepare_chun
 
 N_SCEN = 1000
 KINDS = ["pi-simc", "paper-compound", "improved"]
+#: improved runs 75 observers per scenario (≈ 8 µs a sample): 100 scenarios keep the run short
+N_SCEN_OF = {"improved": 100}
 
 
 def _chunk(kind: str, n: int):
@@ -39,7 +41,8 @@ def test_batch_throughput(benchmark, kind):
         pytest.skip(f"{kind} not registered")
     from concurrent.futures import ThreadPoolExecutor
 
-    parts = [_chunk(kind, N_SCEN // 2) for _ in range(2)]
+    n_scen = N_SCEN_OF.get(kind, N_SCEN)
+    parts = [_chunk(kind, n_scen // 2) for _ in range(2)]
     closed_loop_rows(*_chunk(kind, 1).args)  # compile / load from cache
 
     def run():
@@ -53,7 +56,7 @@ def test_batch_throughput(benchmark, kind):
     rate = steps / benchmark.stats.stats.median
     benchmark.extra_info["scenario_steps_per_s"] = rate
     benchmark.extra_info["steps_run"] = steps
-    print(f"\n{kind}: {rate:.3g} scenario-steps/s ({steps} steps run of {N_SCEN * 40000})")
+    print(f"\n{kind}: {rate:.3g} scenario-steps/s ({steps} steps run of {n_scen * 40000})")
 
 
 def test_against_python_control(benchmark):
