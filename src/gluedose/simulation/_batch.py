@@ -19,11 +19,11 @@ from typing import Any
 import numpy as np
 
 from gluedose._kernel import kernel
-from gluedose.controllers import ControllerSpec, build_spec
+from gluedose.controllers import ControllerSpec
 from gluedose.controllers._dispatch import controller_update, kernel_id
 from gluedose.errors import ConfigError
 from gluedose.plants import actuator_limit, discretise, plant_advance, plant_output
-from gluedose.simulation._engine import U_BOUND, design_context, scenario_signals
+from gluedose.simulation._engine import U_BOUND, controller_spec, scenario_signals
 from gluedose.simulation._result import SimulationResult
 from gluedose.simulation._scenario import Scenario
 
@@ -116,12 +116,7 @@ def _stack(rows: Sequence[np.ndarray]) -> np.ndarray:
 
 def _spec(case: BatchCase, servo: bool) -> tuple[Scenario, ControllerSpec]:
     sc = case.scenario.without_disturbance_and_noise() if servo else case.scenario
-    kind = case.kind or sc.controller.kind
-    if kind is None:
-        raise ConfigError(f"{sc.source}: no controller kind")
-    merged = dict(sc.controller.params) if kind == sc.controller.kind else {}
-    merged.update(case.params)
-    return sc, build_spec(kind, merged, design_context(sc))
+    return sc, controller_spec(sc, case.kind, case.params)
 
 
 @dataclass(eq=False)

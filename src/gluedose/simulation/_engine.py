@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from gluedose.controllers import DesignContext, KernelController, build_spec
+from gluedose.controllers import ControllerSpec, DesignContext, KernelController, build_spec
 from gluedose.errors import ConfigError
 from gluedose.plants import actuator_limit, discretise, plant_advance, plant_output
 from gluedose.signals import (
@@ -85,20 +85,27 @@ def design_context(sc: Scenario) -> DesignContext:
     )
 
 
-def controller_for(
+def controller_spec(
     sc: Scenario, kind: str | None = None, params: Mapping[str, Any] | None = None
-) -> KernelController:
-    """Build the scenario's controller, or ``kind`` with ``params``.
+) -> ControllerSpec:
+    """The spec of the scenario's controller, or of ``kind`` with ``params``.
 
     The scenario's ``[controller]`` parameters apply when ``kind`` is None or equals the
-    scenario's kind; ``params`` override them.
+    scenario's kind; ``params`` override them. Shared by the scalar and the batch engine.
     """
     chosen = kind or sc.controller.kind
     if chosen is None:
         raise ConfigError(f"{sc.source}: no controller kind: set [controller].kind or --controller")
     merged: dict[str, Any] = dict(sc.controller.params) if chosen == sc.controller.kind else {}
     merged.update(params or {})
-    return KernelController(build_spec(chosen, merged, design_context(sc)))
+    return build_spec(chosen, merged, design_context(sc))
+
+
+def controller_for(
+    sc: Scenario, kind: str | None = None, params: Mapping[str, Any] | None = None
+) -> KernelController:
+    """A ready controller object of the scenario (see :func:`controller_spec`)."""
+    return KernelController(controller_spec(sc, kind, params))
 
 
 def simulate(
