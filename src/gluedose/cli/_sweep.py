@@ -12,6 +12,7 @@ from gluedose._io import prepare_out_dir, write_csv_rows, write_json
 from gluedose.errors import ConfigError
 from gluedose.experiments.robustness import plot_robustness, robustness
 from gluedose.experiments.sweep import (
+    connect_scheduler,
     make_tasks,
     parse_vary,
     run_tasks,
@@ -83,10 +84,14 @@ def run_sweep(args: argparse.Namespace) -> int:
     varies = [parse_vary(v) for v in args.vary]
     points = sample_points(varies, args.samples, args.seed, args.grid)
     tasks = make_tasks(sc, kind, points)
-    out = prepare_out_dir(args.out)
-    with _bar(len(points), f"sweep {kind}") as bar:
-        rows = run_tasks(tasks, workers=args.workers, scheduler=args.scheduler,
-                         progress=bar.update)
+    client = connect_scheduler(args.scheduler) if args.scheduler else None
+    try:
+        out = prepare_out_dir(args.out)
+        with _bar(len(points), f"sweep {kind}") as bar:
+            rows = run_tasks(tasks, workers=args.workers, scheduler=client, progress=bar.update)
+    finally:
+        if client is not None:
+            client.close()
     write_csv_rows(out / "sweep.csv", rows)
     summary = {"scenario": sc.name, "controller": kind, "vary": args.vary, **summarise(rows)}
     write_json(out / "summary.json", summary)
@@ -102,10 +107,15 @@ def run_robustness(args: argparse.Namespace) -> int:
     """Robustness study; validated before anything is written."""
     sc = load_scenario(args.scenario)
     controller_for(sc, args.controller)
-    out = prepare_out_dir(args.out)
-    with _bar(args.samples + 8, f"robustness {args.controller}") as bar:
-        rep = robustness(sc, args.controller, args.samples, seed=args.seed,
-                         scheduler=args.scheduler, workers=args.workers, progress=bar.update)
+    client = connect_scheduler(args.scheduler) if args.scheduler else None
+    try:
+        out = prepare_out_dir(args.out)
+        with _bar(args.samples + 8, f"robustness {args.controller}") as bar:
+            rep = robustness(sc, args.controller, args.samples, seed=args.seed,
+                             scheduler=client, workers=args.workers, progress=bar.update)
+    finally:
+        if client is not None:
+            client.close()
     write_csv_rows(out / "robustness.csv", rep["rows"])
     write_json(out / "robustness.json", {k: v for k, v in rep.items() if k != "rows"})
     save(plot_robustness(rep), out / "robustness.png")

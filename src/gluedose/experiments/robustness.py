@@ -64,7 +64,7 @@ def robustness(
     samples: int,
     *,
     seed: int = 0,
-    scheduler: str | None = None,
+    scheduler: str | Any | None = None,
     workers: int | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, Any]:

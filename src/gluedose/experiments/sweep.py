@@ -189,14 +189,35 @@ def make_tasks(
     ]
 
 
+CONNECT_TIMEOUT = "10s"
+
+
+def connect_scheduler(address: str) -> Any:
+    """A Dask client of the scheduler at ``address``; ConfigError naming it if unreachable."""
+    try:
+        from distributed import Client
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        from gluedose.errors import MissingDependency
+
+        raise MissingDependency("pip install 'gluedose[dask]'") from exc
+    try:
+        return Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError(f"--scheduler {address!r}: cannot connect: {exc}") from None
+
+
 def run_tasks(
     tasks: Sequence[SweepTask],
     *,
     workers: int | None = None,
-    scheduler: str | None = None,
+    scheduler: str | Any | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run tasks on a local thread pool (all cores) or on a Dask cluster at ``scheduler``."""
+    """Run tasks on a local thread pool (all cores) or on a Dask cluster.
+
+    ``scheduler`` is an address (connected and closed here) or a connected client
+    (:func:`connect_scheduler`, left open for the caller).
+    """
     rows: list[dict[str, Any]] = []
     if scheduler is None:
         from concurrent.futures import ThreadPoolExecutor
@@ -207,16 +228,10 @@ def run_tasks(
                 if progress is not None:
                     progress(len(res))
     else:
-        try:
-            from distributed import Client, as_completed
-        except ImportError as exc:  # pragma: no cover - depends on the environment
-            from gluedose.errors import MissingDependency
+        from distributed import as_completed
 
-            raise MissingDependency("pip install 'gluedose[dask]'") from exc
-        try:
-            client = Client(scheduler, timeout="10s")
-        except (OSError, TimeoutError) as exc:
-            raise ConfigError(f"--scheduler {scheduler!r}: cannot connect: {exc}") from None
+        own = isinstance(scheduler, str)
+        client = connect_scheduler(scheduler) if own else scheduler
         try:
             futures = client.map(run_task, tasks, pure=False)
             for fut in as_completed(futures):
@@ -225,7 +240,8 @@ def run_tasks(
                 if progress is not None:
                     progress(len(res))
         finally:
-            client.close()
+            if own:
+                client.close()
     rows.sort(key=lambda r: r["sample"])
     return rows
 
