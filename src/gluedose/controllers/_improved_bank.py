@@ -68,8 +68,13 @@ from gluedose._kernel import kernel
 from gluedose.controllers._improved_surface import modal_curve_coefficients
 from gluedose.controllers._nnso import _ackermann_current
 from gluedose.errors import ConfigError
-from gluedose.plants import DiscretePlant, LinearModel, discretise, plant_advance, plant_output
-from gluedose.plants._discrete import P_HEADER, P_N, P_NBUF
+from gluedose.plants import (
+    LinearModel,
+    discretise,
+    plant_advance,
+    plant_hold,
+    plant_output,
+)
 
 # Bank header (at p[base]):
 BH_N = 0  # number of units
@@ -102,17 +107,6 @@ S_RES = 4  # a-priori residual r_j of the last sample [output units]
 SB = 5
 
 N_STATES = 2
-
-
-def _zoh_blocks(dp: DiscretePlant) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(Φ, Γ0, Γ1, C) of a plant-kernel parameter vector (layout of gluedose.plants._discrete)."""
-    n = int(dp.params[0])
-    o = P_HEADER
-    phi = dp.params[o : o + n * n].reshape(n, n)
-    g0 = dp.params[o + n * n : o + n * n + n]
-    g1 = dp.params[o + n * n + n : o + n * n + 2 * n]
-    c = dp.params[o + n * n + 2 * n : o + n * n + 3 * n]
-    return phi, g0, g1, c
 
 
 @dataclass(frozen=True, slots=True)
@@ -206,11 +200,11 @@ def bank_design(
         free = discretise(model.without_delay(), dt)
         delayed = discretise(model, dt)
         horizon = discretise(model.without_delay(), th) if th > 0.0 else None
-        phi, gam, _, cvec = _zoh_blocks(free)
+        phi, gam, _, cvec = free.zoh_blocks()
         if horizon is None:
             phit, gamt = np.eye(N_STATES), np.zeros(N_STATES)
         else:
-            phit, gamt, _, _ = _zoh_blocks(horizon)
+            phit, gamt, _, _ = horizon.zoh_blocks()
         a_ss, _, c_ss, _ = tf2ss(np.asarray(model.num), np.asarray(model.den))
         obs = np.vstack([c_ss, c_ss @ a_ss])
         aug = np.zeros((N_STATES + 1, N_STATES + 1))
@@ -260,19 +254,6 @@ def unit_offset(p: np.ndarray, base: int, j: int) -> int:
 
 
 @kernel
-def hold_input(pk: np.ndarray, xk: np.ndarray, v: float, s1: float, s2: float) -> None:
-    """Put a plant kernel (2 states) at rest under the input v held forever.
-
-    Uses the state layout of :mod:`gluedose.plants._discrete`: states x∞·v, every past input v.
-    """
-    n = int(pk[P_N])
-    xk[0] = s1 * v
-    xk[1] = s2 * v
-    for i in range(int(pk[P_NBUF])):
-        xk[n + 1 + i] = v
-
-
-@kernel
 def bank_observe(
     p: np.ndarray, x: np.ndarray, base: int, y: float, u_applied: float, gate: float, start: bool
 ) -> None:
@@ -293,12 +274,12 @@ def bank_observe(
         xf = x[int(p[o + U_XF]) : int(p[o + U_XD])]
         xd = x[int(p[o + U_XD]) : int(p[o + U_XE])]
         if start:
-            s1, s2 = p[o + U_XINF], p[o + U_XINF + 1]
-            hold_input(pf, xf, u_applied, s1, s2)
-            hold_input(pd, xd, u_applied, s1, s2)
+            x_unit = p[o + U_XINF : o + U_XINF + N_STATES]
+            plant_hold(pf, xf, u_applied, x_unit)
+            plant_hold(pd, xd, u_applied, x_unit)
             dh = y / p[o + U_K] - u_applied
-            x[s + S_ZETA] = s1 * dh
-            x[s + S_ZETA + 1] = s2 * dh
+            x[s + S_ZETA] = x_unit[0] * dh
+            x[s + S_ZETA + 1] = x_unit[1] * dh
             x[s + S_D] = dh
             x[s + S_J] = 0.0
             x[s + S_RES] = 0.0

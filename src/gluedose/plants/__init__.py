@@ -6,6 +6,7 @@ from gluedose.plants._discrete import (
     discretise,
     phase_variables,
     plant_advance,
+    plant_hold,
     plant_output,
 )
 from gluedose.plants._model import (
@@ -34,6 +35,7 @@ __all__ = [
     "paper_plant",
     "phase_variables",
     "plant_advance",
+    "plant_hold",
     "plant_output",
     "total_disturbance",
 ]

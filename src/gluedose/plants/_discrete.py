@@ -82,6 +82,20 @@ def plant_advance(p: np.ndarray, x: np.ndarray, v: float) -> None:
             x[i] = acc
 
 
+@leaf_kernel
+def plant_hold(p: np.ndarray, x: np.ndarray, v: float, x_unit: np.ndarray) -> None:
+    """Put the plant at rest under the input v held forever.
+
+    x = x_unit·v, where x_unit is the steady state per unit input, (I − Φ)⁻¹(Γ0 + Γ1), and
+    every past input of the delay buffer is v (the output then stays at G(0)·v).
+    """
+    n = int(p[P_N])
+    for i in range(n):
+        x[i] = x_unit[i] * v
+    for i in range(int(p[P_NBUF])):
+        x[n + 1 + i] = v
+
+
 def phase_variables(plant: DiscretePlant, x: np.ndarray) -> np.ndarray:
     """Output and its derivatives [y, ẏ, …, y⁽ⁿ⁻¹⁾] at a sample, from the plant state.
 
@@ -123,6 +137,16 @@ class DiscretePlant:
     def initial_state(self) -> np.ndarray:
         """State of the plant at rest (x = 0, no past input)."""
         return np.zeros(self.state_size)
+
+    def zoh_blocks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(Φ, Γ0, Γ1, C) of the sampled plant, read from its kernel parameter vector."""
+        n = int(self.params[P_N])
+        o = P_HEADER
+        phi = self.params[o : o + n * n].reshape(n, n)
+        g0 = self.params[o + n * n : o + n * n + n]
+        g1 = self.params[o + n * n + n : o + n * n + 2 * n]
+        c = self.params[o + n * n + 2 * n : o + n * n + 3 * n]
+        return phi, g0, g1, c
 
 
 def discretise(model: LinearModel, dt: float) -> DiscretePlant:
