@@ -12,6 +12,7 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -33,26 +34,26 @@ def _chunk(kind: str, n: int):
     return prepare_chunk(cases)
 
 
+def _run_on_two_threads(chunks) -> int:
+    """Reset the prepared chunks, run them on two threads, return the steps simulated."""
+    for c in chunks:
+        c.reset()
+    with ThreadPoolExecutor(2) as pool:
+        list(pool.map(lambda c: closed_loop_rows(*c.args), chunks))
+    return sum(int(c.stop.sum()) for c in chunks)
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_batch_throughput(benchmark, kind):
     from gluedose.controllers import controller_kinds
 
     if kind not in controller_kinds():
         pytest.skip(f"{kind} not registered")
-    from concurrent.futures import ThreadPoolExecutor
-
     n_scen = N_SCEN_OF.get(kind, N_SCEN)
     parts = [_chunk(kind, n_scen // 2) for _ in range(2)]
     closed_loop_rows(*_chunk(kind, 1).args)  # compile / load from cache
 
-    def run():
-        for part in parts:
-            part.reset()
-        with ThreadPoolExecutor(2) as pool:
-            list(pool.map(lambda c: closed_loop_rows(*c.args), parts))
-        return sum(int(c.stop.sum()) for c in parts)
-
-    steps = benchmark.pedantic(run, rounds=3, iterations=1)
+    steps = benchmark.pedantic(_run_on_two_threads, args=(parts,), rounds=3, iterations=1)
     rate = steps / benchmark.stats.stats.median
     benchmark.extra_info["scenario_steps_per_s"] = rate
     benchmark.extra_info["steps_run"] = steps
@@ -82,20 +83,11 @@ def test_against_python_control(benchmark):
     simulate(sc, "pi-simc")
     scalar_rate = t.size / (time.perf_counter() - t0)
 
-    from concurrent.futures import ThreadPoolExecutor
-
     cases = [BatchCase(sc.override("run.seed", i), "pi-simc", {}) for i in range(100)]
     chunks = [prepare_chunk(cases), prepare_chunk(cases)]
     closed_loop_rows(*chunks[0].args)
 
-    def run():
-        for c in chunks:
-            c.reset()
-        with ThreadPoolExecutor(2) as pool:
-            list(pool.map(lambda c: closed_loop_rows(*c.args), chunks))
-        return sum(int(c.stop.sum()) for c in chunks)
-
-    steps = benchmark.pedantic(run, rounds=3, iterations=1)
+    steps = benchmark.pedantic(_run_on_two_threads, args=(chunks,), rounds=3, iterations=1)
     batch_rate = steps / benchmark.stats.stats.median
     benchmark.extra_info.update(
         python_control_steps_per_s=pc_rate,
