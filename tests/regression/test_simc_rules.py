@@ -120,3 +120,15 @@ def test_smith_pi_on_an_oscillating_process_keeps_the_resonance_margin():
     t = simc_smith_pi(osc)
     assert t.tau_c == pytest.approx(max(2.0, oscillating_pi_tau_c(5.0, 0.4, 0.0)), rel=1e-12)
     assert t.tau_c > 2.0
+
+
+def test_pid_simc_tracking_time_is_the_geometric_mean_even_for_a_short_derivative():
+    # Åström & Hägglund's rule for the back-calculation time: Tt = √(τI·τD) when there is a
+    # derivative, τI without one. The fourth-order process has τD = 0.22 s < 1 s.
+    from gluedose.controllers import DesignContext, make_controller
+
+    ctx = DesignContext(model=FOURTH, dt=0.001, u_min=-10.0, u_max=10.0)
+    used = make_controller("pid-simc", {}, ctx).parameters
+    assert used["tt"] == pytest.approx(np.sqrt(0.224 * 0.22), rel=1e-12)
+    used = make_controller("pid-simc", {"tau_d": 0.0}, ctx).parameters
+    assert used["tt"] == pytest.approx(0.224, rel=1e-12)
