@@ -304,6 +304,7 @@ from gluedose.controllers._improved_bank import (
     U_FACTORS,
     U_KINV,
     U_MODES,
+    U_THETA,
     bank_design,
     bank_grid,
     bank_observe,
@@ -358,14 +359,22 @@ P_NOISE = 27  # measurement noise σ given [output units]; < 0: estimated online
 P_NOISE_LAMBDA = 28  # forgetting per sample of the noise estimate
 P_NOISE_Z = 29  # z of the selection's noise band z²·(1 − λ)·σ̂²
 P_RES_FILTER = 30  # residual filter T_r over h (the filter's full time constant in samples)
-P_SIZE = 31
+P_PV_SIGMA = 31  # preview: σ_s of the Gaussian smoother of the previewed setpoint [s]
+P_PV_WIDTH = 32  # preview: half-width W of the smoother's window [s]
+P_PV_BETA = 33  # preview: weight β = 1 − e^(−h/T_p) of a new forecast in the plan
+P_PV_GATE = 34  # preview: learning gate while previewing
+P_SIZE = 35
 
 # ---- integer offsets q --------------------------------------------------------------------
 Q_REF, Q_REF_END = 0, 1  # parameter slice of the reference model (gate)
 Q_XREF, Q_XREF_END = 2, 3  # state slice of the reference model
 Q_BANK = 4  # offset of the bank's float block in p
 Q_QBANK = 5  # offset of the bank's integer block in q
-Q_SIZE = 6
+Q_PV = 6  # offset of the preview block in x: x[Q_PV] = n given, then the values
+Q_HIST = 7  # offset of the plan ring in x (setpoint plan from H − 1 samples ago to N ahead)
+Q_HIST_N = 8  # length of the plan ring, H + N + 1 [samples]
+Q_HIST_PAST = 9  # H: samples of the past the ring keeps (this one included)
+Q_SIZE = 10
 
 # ---- state vector x ------------------------------------------------------------------------
 # x[X_U_APPLIED], x[X_U_COMPUTED], x[X_MANUAL]: the protocol's slots
@@ -393,7 +402,13 @@ X_RES1, X_RES2 = X_COMMON + 20, X_COMMON + 21  # last two residuals of the nomin
 X_NFLOOR = X_COMMON + 22  # noise floor N̂ of the scores (gated like them) [output units²]
 X_MODE = X_COMMON + 23  # law: 0 tail / ideal-pump surface, 1 rate-limited surface
 X_YREF = X_COMMON + 24  # previous output of the reference model (first-order gate)
-X_HEAD = X_COMMON + 25  # first slot of the reference model's state
+X_HIST_HEAD = X_COMMON + 25  # slot of this sample's time in the plan ring
+X_PREVIEWED = X_COMMON + 26  # 1 if this sample's law tracked a previewed setpoint
+X_TARGET = X_COMMON + 27  # target of the law at the prediction time (r̄, or y_d(t + θ)) [output]
+X_TARGET_RATE = X_COMMON + 28  # its rate (0 without a preview) [output units/s]
+X_WSTAR = X_COMMON + 29  # input the law acts around: r̄/k, or the model inverse u_ff [input]
+X_PLAN_FILLED = X_COMMON + 30  # future samples the plan ring holds a forecast for
+X_HEAD = X_COMMON + 31  # first slot of the reference model's state
 
 
 @kernel
@@ -435,6 +450,104 @@ def noise_update(p: np.ndarray, x: np.ndarray, res: float) -> None:
 
 
 @kernel
+def plan_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, r: float, start: bool) -> None:
+    """Advance the plan ring one sample and merge this sample's setpoint and preview into it.
+
+    The ring holds the setpoint plan at the times k − H + 1 … k + N (slot of time k + i at
+    ``(head + i) mod (H + N + 1)``); ``x[X_PLAN_FILLED]`` future slots hold a plan. Each preview
+    is a new forecast of instants already forecast before, so a slot keeps the exponentially
+    forgotten mean of what the forecasts said about its instant, P ← P + β·(f − P),
+    β = 1 − e^(−h/T_p); an instant seen for the first time takes the forecast as it is. This
+    sample's setpoint is the forecast of now. Without a preview the plan is just the setpoint
+    (nothing is averaged, and the future is forgotten).
+    """
+    ring, size = q[Q_HIST], q[Q_HIST_N]
+    pv = q[Q_PV]
+    if start:
+        for i in range(size):
+            x[ring + i] = r
+        x[X_HIST_HEAD] = 0.0
+        x[X_PLAN_FILLED] = 0.0
+    head = int(x[X_HIST_HEAD])
+    if not start:
+        head += 1
+        if head >= size:
+            head = 0
+        x[X_HIST_HEAD] = float(head)
+    n = min(int(x[pv]), size - q[Q_HIST_PAST] - 1)
+    filled = int(x[X_PLAN_FILLED]) - (0 if start else 1)
+    beta = p[P_PV_BETA]
+    if n == 0 or filled < 0:
+        x[ring + head] = r
+    else:
+        x[ring + head] += beta * (r - x[ring + head])
+    if n == 0:
+        x[X_PLAN_FILLED] = 0.0
+        return
+    for i in range(1, n + 1):
+        j = head + i
+        if j >= size:
+            j -= size
+        if i <= filled:
+            x[ring + j] += beta * (x[pv + i] - x[ring + j])
+        else:
+            x[ring + j] = x[pv + i]
+    x[X_PLAN_FILLED] = float(max(filled, n))
+
+
+@kernel
+def preview_target(
+    p: np.ndarray, q: np.ndarray, x: np.ndarray, tc: float
+) -> tuple[float, float, float]:
+    """Smoothed setpoint plan and its first two derivatives at ``tc`` seconds ahead.
+
+    The plan (:func:`plan_update`) at τ_i = i·h (i <= 0: the past and now, i > 0: the
+    forecast future, held at its last planned value beyond) is smoothed with a Gaussian of
+    standard deviation σ_s over |τ_i − tc| <= W, and the derivatives come from the kernel's,
+    so they are those of one smooth signal r_s = g * r:
+
+        k_i = exp(−s_i²/2σ²),  s_i = τ_i − tc,  κ_i = (s_i²/σ² − 1)·k_i
+        r_s   = Σ k_i r_i / Σ k_i
+        ṙ_s   = Σ k_i s_i r_i / Σ k_i s_i²
+        r̈_s   = (Σ κ_i r_i − c·Σ k_i r_i) / (Σ κ_i s_i²/2 − c·Σ k_i s_i²/2),  c = Σ κ_i / Σ k_i
+
+    (the discrete normalisations make a constant, a ramp and a parabola come out exactly).
+    """
+    h = p[P_DT]
+    sigma = p[P_PV_SIGMA]
+    width = p[P_PV_WIDTH]
+    ring, size = q[Q_HIST], q[Q_HIST_N]
+    past = q[Q_HIST_PAST]
+    head = int(x[X_HIST_HEAD])
+    filled = int(x[X_PLAN_FILLED])
+    i_lo = max(int(math.ceil((tc - width) / h)), 1 - past)
+    i_hi = int(math.floor((tc + width) / h))
+    inv = 1.0 / (sigma * sigma)
+    a0 = a2 = b0 = b1 = c0 = c1 = c2 = d2 = 0.0
+    for i in range(i_lo, i_hi + 1):
+        j = head + min(i, filled)
+        if j < 0:
+            j += size
+        elif j >= size:
+            j -= size
+        v = x[ring + j]
+        s = i * h - tc
+        s2 = s * s
+        k = math.exp(-0.5 * s2 * inv)
+        kq = (s2 * inv - 1.0) * k
+        a0 += k
+        a2 += k * s2
+        b0 += k * v
+        b1 += k * s * v
+        c0 += kq
+        c1 += kq * v
+        c2 += 0.5 * kq * s2
+        d2 += 0.5 * k * s2
+    c = c0 / a0
+    return b0 / a0, b1 / a2, (c1 - c * b0) / (c2 - c * d2)
+
+
+@kernel
 def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: float) -> float:
     """One sample of kind ``improved`` (module docstring); return u_k.
 
@@ -469,6 +582,8 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
                 v_ref = (y_ref - x[X_YREF]) / p[P_DT]
             gate = min(1.0, max(0.0, abs(v_ref) * p[P_TAU1] / (p[P_GATE] * step) - 1.0))
         x[X_YREF] = y_ref
+    if x[q[Q_PV]] > 0.0 and not start:
+        gate = p[P_PV_GATE]
     x[X_GATE] = gate
     # residual filter as slow as the noise needs: time constant T_r·s, s = σ̂²/(σ̂² + floor)
     #   α_r = 1/(1 + (T_r/h)·s)   (s = 0: the raw residual)
@@ -486,9 +601,15 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
         kappa = alpha_r / (2.0 - alpha_r)
         x[X_NFLOOR] = lam * x[X_NFLOOR] + (1.0 - lam) * kappa * x[X_NVAR]
 
-    # TD: setpoint filter; a step opens a transition
-    threshold = max(p[P_SP_THRESHOLD], p[P_SP_RELATIVE] * x[X_EXCURSION])
-    rbar, jump = setpoint_filter(x[X_RBAR], r, threshold, p[P_SP_ALPHA])
+    # TD: setpoint filter; a step opens a transition. A previewed setpoint passes unfiltered:
+    # the law tracks the smoothed preview instead (preview_target), and nothing is a step.
+    previewing = x[q[Q_PV]] > 0.0
+    plan_update(p, q, x, r, start)
+    if previewing:
+        rbar, jump = r, 0.0
+    else:
+        threshold = max(p[P_SP_THRESHOLD], p[P_SP_RELATIVE] * x[X_EXCURSION])
+        rbar, jump = setpoint_filter(x[X_RBAR], r, threshold, p[P_SP_ALPHA])
     x[X_EXCURSION] = max(x[X_EXCURSION], abs(rbar - x[X_R0]))
     if jump != 0.0:
         x[X_DIR] = 1.0 if jump > 0.0 else -1.0
@@ -533,9 +654,28 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     yp, vp = bank_predict(p, q, x, base, qb, a)
     d_hat = unit_disturbance(p, q, x, base, qb, a)
 
-    # SMC on the time-optimal surface, in the input relative to the target's equilibrium:
-    #   w* = r̄/k,  V± = u_plan± + d̂ − w*,  v0 = u_{k−1} + d̂ − w*,  u = w* + v − d̂
-    w_star = rbar * p[o + U_KINV]
+    if previewing:
+        # model inverse of the smoothed preview one dead time θ_a ahead (plus h/2: the held
+        # input acts as a continuous one half a sample later), on the selected unit:
+        #   u_ff = (ÿd + a1·ẏd + a0·yd)/b   (first order: (ẏd + a0·yd)/b, a1 = 0)
+        # and the law's target at the prediction time θ_a: yd(θ_a), ẏd(θ_a)
+        h = p[P_DT]
+        yd, vd, ad = preview_target(p, q, x, p[o + U_THETA] + 0.5 * h)
+        acc = ad if p[P_ORDER] == 2.0 else 0.0
+        w_star = (acc + p[o + U_A1] * vd + p[o + U_A0] * yd) / p[o + U_B]
+        target = yd - 0.5 * h * vd
+        rate = vd - 0.5 * h * acc
+        x[q[Q_PV]] = 0.0  # consumed: a sample without a new preview has none
+    else:
+        w_star = rbar * p[o + U_KINV]
+        target = rbar
+        rate = 0.0
+    e1 = yp - target
+    e2 = vp - rate
+
+    # SMC on the time-optimal surface, in the input relative to the target's equilibrium
+    # (with a preview: relative to the feedforward u_ff, the error dynamics are the same):
+    #   w* = r̄/k or u_ff,  V± = u_plan± + d̂ − w*,  v0 = u_{k−1} + d̂ − w*,  u = w* + v − d̂
     eps = p[P_V_EPS]
     v_lo = min(p[P_ULO_PLAN] + d_hat - w_star, -eps)
     v_hi = max(p[P_UHI_PLAN] + d_hat - w_star, eps)
@@ -545,17 +685,17 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     if p[P_ORDER] == 2.0:
         if math.isfinite(p[P_RATE]):
             v, sigma, mode = rate_limited_law(
-                yp - rbar, vp, v0, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
+                e1, e2, v0, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
                 p[P_RATE_PLAN], p[P_RATE], p[P_DT], p[P_C_T], p[P_K_S], p[P_K_SW],
             )
         else:
             v, sigma = surface_smc_law(
-                yp - rbar, vp, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
+                e1, e2, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
                 p[P_C_T], p[P_K_S], p[P_K_SW],
             )
     elif math.isfinite(p[P_RATE]):
         # first order behind a rate limit: the surface of (e1, ė1), input w = v̇ in ±R
-        e1 = yp - rbar
+        #   ė1 = −a0·e1 + b·v0 (with a preview too: v0 is relative to u_ff)
         e2 = -p[o + U_A0] * e1 + p[o + U_B] * v0
         w, sigma = surface_smc_law(
             e1, e2, -p[P_RATE_PLAN], p[P_RATE_PLAN], 0.0, p[o + U_A0], p[o + U_B], p, m,
@@ -564,7 +704,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
         v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w))
         mode = 1.0
     else:
-        v, sigma = first_order_law(yp - rbar, p[o + U_A0], p[o + U_B], p[P_C_T], p[P_K_SW])
+        v, sigma = first_order_law(e1, p[o + U_A0], p[o + U_B], p[P_C_T], p[P_K_SW])
     u_law = w_star + v - d_hat
     u = bumpless_offset(x, X_BUMP, min(p[P_UHI], max(p[P_ULO], u_law)), p[P_BUMP_DECAY])
     x[X_YP] = yp
@@ -573,6 +713,10 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     x[X_ULAW] = u_law
     x[X_DHAT] = d_hat
     x[X_MODE] = mode
+    x[X_PREVIEWED] = 1.0 if previewing else 0.0
+    x[X_TARGET] = target
+    x[X_TARGET_RATE] = rate
+    x[X_WSTAR] = w_star
     x[X_U_APPLIED] = u
     x[X_U_COMPUTED] = u
     return u
@@ -596,6 +740,9 @@ NN_HYSTERESIS = 5e-3
 NN_GATE = 0.05
 NN_NOISE_Z = 2.0
 RESIDUAL_FILTER_PER_BANDWIDTH = 0.1
+PREVIEW_SMOOTHING_PER_BANDWIDTH = 1.0
+PREVIEW_WINDOW_SIGMAS = 4.0
+PREVIEW_MEMORY_PER_DEAD_TIME = 1.0
 ZERO_FLOOR_PER_BANDWIDTH = 1e-3
 DISTURBANCE_MODEL = "constant"
 REAL_POLE_TOLERANCE = 1e-4  # |Im p|/|p| below which a pole is real
@@ -769,6 +916,11 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     rate: float | None = ctx.rate_max
     if "rate_max" in params or rate is not None:
         rate = rd.positive("rate_max", math.inf if rate is None else rate)
+    pv_sigma = rd.positive("preview_smoothing", PREVIEW_SMOOTHING_PER_BANDWIDTH / omega)
+    pv_gate = rd.number("preview_gate", 1.0)
+    pv_memory = rd.number("preview_memory", PREVIEW_MEMORY_PER_DEAD_TIME * theta_eff)
+    if not pv_memory >= 0.0:
+        raise ConfigError(f"[controller].preview_memory must be >= 0, got {pv_memory!r}")
     rd.done()
     if any(v != int(v) for v in points):
         raise ConfigError(f"[controller].nn_points must be whole numbers, got {list(points)}")
@@ -828,11 +980,25 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     head[P_NOISE_LAMBDA] = math.exp(-h / memory)
     head[P_NOISE_Z] = noise_z
     head[P_RES_FILTER] = t_r / h
+    # preview: the smoother's window reaches W = 4σ_s around the longest candidate dead time
+    # ahead, and W − (shortest dead time) into the past
+    width = PREVIEW_WINDOW_SIGMAS * pv_sigma
+    head[P_PV_SIGMA] = pv_sigma
+    head[P_PV_GATE] = pv_gate
+    head[P_PV_WIDTH] = width
+    theta_max = theta * max(f[2] for f in factors)
+    capacity = math.ceil((theta_max + 0.5 * h + width) / h) + 1
+    past = max(1, math.ceil((width - theta * t_min) / h) + 1)
+    n_hist = past + capacity + 1
+    head[P_PV_BETA] = -math.expm1(-h / pv_memory) if pv_memory > 0.0 else 1.0
+    x_pv = x_bank + bank.state_size
+    x_hist = x_pv + 1 + capacity
     pvec = np.concatenate([head, ref.params, bank.params])
     qhead = np.zeros(Q_SIZE, dtype=np.int64)
     qhead[[Q_REF, Q_REF_END, Q_XREF, Q_XREF_END]] = p_ref, p_bank, x_ref, x_bank
     qhead[Q_BANK] = p_bank
     qhead[Q_QBANK] = Q_SIZE
+    qhead[[Q_PV, Q_HIST, Q_HIST_N, Q_HIST_PAST]] = x_pv, x_hist, n_hist, past
     qvec = np.concatenate([qhead, bank.offsets])
     used: dict[str, Any] = {
         "model_class": model_class,
@@ -885,10 +1051,11 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         "bumpless_fade_time": ctx.bumpless_time,
         **{f"nn_{key}": value for key, value in bank.report.items()},
     }
-    size = x_bank + bank.state_size
+    size = x_hist + n_hist
     return ControllerSpec(
         "improved", improved_update, pvec, np.zeros(size), used, qvec,
         signals=lambda state: improved_signals(pvec, qvec, state),
+        preview=(x_pv, capacity),
     )
 
 
