@@ -362,8 +362,7 @@ P_RES_FILTER = 30  # residual filter T_r over h (the filter's full time constant
 P_PV_SIGMA = 31  # preview: σ_s of the Gaussian smoother of the previewed setpoint [s]
 P_PV_WIDTH = 32  # preview: half-width W of the smoother's window [s]
 P_PV_BETA = 33  # preview: weight β = 1 − e^(−h/T_p) of a new forecast in the plan
-P_PV_GATE = 34  # preview: learning gate while previewing
-P_SIZE = 35
+P_SIZE = 34
 
 # ---- integer offsets q --------------------------------------------------------------------
 Q_REF, Q_REF_END = 0, 1  # parameter slice of the reference model (gate)
@@ -520,8 +519,8 @@ def preview_target(
     past = q[Q_HIST_PAST]
     head = int(x[X_HIST_HEAD])
     filled = int(x[X_PLAN_FILLED])
-    i_lo = max(int(math.ceil((tc - width) / h)), 1 - past)
-    i_hi = int(math.floor((tc + width) / h))
+    i_lo = max(math.ceil((tc - width) / h), 1 - past)
+    i_hi = math.floor((tc + width) / h)
     inv = 1.0 / (sigma * sigma)
     a0 = a2 = b0 = b1 = c0 = c1 = c2 = d2 = 0.0
     for i in range(i_lo, i_hi + 1):
@@ -583,7 +582,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
             gate = min(1.0, max(0.0, abs(v_ref) * p[P_TAU1] / (p[P_GATE] * step) - 1.0))
         x[X_YREF] = y_ref
     if x[q[Q_PV]] > 0.0 and not start:
-        gate = p[P_PV_GATE]
+        gate = 1.0  # while previewing the network learns continuously (module docstring)
     x[X_GATE] = gate
     # residual filter as slow as the noise needs: time constant T_r·s, s = σ̂²/(σ̂² + floor)
     #   α_r = 1/(1 + (T_r/h)·s)   (s = 0: the raw residual)
@@ -607,6 +606,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     plan_update(p, q, x, r, start)
     if previewing:
         rbar, jump = r, 0.0
+        x[X_TRANSITION] = 0.0  # a transition open before the preview began ends with it
     else:
         threshold = max(p[P_SP_THRESHOLD], p[P_SP_RELATIVE] * x[X_EXCURSION])
         rbar, jump = setpoint_filter(x[X_RBAR], r, threshold, p[P_SP_ALPHA])
@@ -742,7 +742,7 @@ NN_NOISE_Z = 2.0
 RESIDUAL_FILTER_PER_BANDWIDTH = 0.1
 PREVIEW_SMOOTHING_PER_BANDWIDTH = 1.0
 PREVIEW_WINDOW_SIGMAS = 4.0
-PREVIEW_MEMORY_PER_DEAD_TIME = 1.0
+PREVIEW_MEMORY_PER_SMOOTHING = 0.5
 ZERO_FLOOR_PER_BANDWIDTH = 1e-3
 DISTURBANCE_MODEL = "constant"
 REAL_POLE_TOLERANCE = 1e-4  # |Im p|/|p| below which a pole is real
@@ -917,8 +917,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     if "rate_max" in params or rate is not None:
         rate = rd.positive("rate_max", math.inf if rate is None else rate)
     pv_sigma = rd.positive("preview_smoothing", PREVIEW_SMOOTHING_PER_BANDWIDTH / omega)
-    pv_gate = rd.number("preview_gate", 1.0)
-    pv_memory = rd.number("preview_memory", PREVIEW_MEMORY_PER_DEAD_TIME * theta_eff)
+    pv_memory = rd.number("preview_memory", PREVIEW_MEMORY_PER_SMOOTHING * pv_sigma)
     if not pv_memory >= 0.0:
         raise ConfigError(f"[controller].preview_memory must be >= 0, got {pv_memory!r}")
     rd.done()
@@ -984,7 +983,6 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     # ahead, and W − (shortest dead time) into the past
     width = PREVIEW_WINDOW_SIGMAS * pv_sigma
     head[P_PV_SIGMA] = pv_sigma
-    head[P_PV_GATE] = pv_gate
     head[P_PV_WIDTH] = width
     theta_max = theta * max(f[2] for f in factors)
     capacity = math.ceil((theta_max + 0.5 * h + width) / h) + 1
@@ -1079,7 +1077,11 @@ def improved_signals(p: np.ndarray, q: np.ndarray, state: np.ndarray) -> dict[st
         ``sigma``, ``u_law`` (before the clip), ``d_hat`` (active unit), ``gate``,
         ``transition``, ``active`` (unit index), ``active_factors`` (g, c, t), ``switches``,
         ``scores`` (J of every unit), ``noise_std`` (σ̂), ``noise_floor`` (N̂ of the scores),
-        ``law`` (``"rate-limited"`` or ``"ideal"``: which surface acted), ``bumpless_offset``.
+        ``law`` (``"rate-limited"`` or ``"ideal"``: which surface acted), ``bumpless_offset``,
+        ``previewed`` (whether the law tracked a previewed setpoint), ``target`` and
+        ``target_rate`` (what the law drives ŷp and dŷp/dt to: r̄ and 0, or the smoothed plan
+        one dead time ahead), ``u_ff`` (the input the law acts around: r̄/k, or the model
+        inverse of the plan), ``plan_horizon`` (future samples the plan holds).
     """
     base, qb = int(q[Q_BANK]), int(q[Q_QBANK])
     nu = int(q[qb + QH_N])
@@ -1105,4 +1107,9 @@ def improved_signals(p: np.ndarray, q: np.ndarray, state: np.ndarray) -> dict[st
         "noise_floor": float(state[X_NFLOOR]),
         "law": "rate-limited" if state[X_MODE] != 0.0 else "ideal",
         "bumpless_offset": float(state[X_BUMP]),
+        "previewed": bool(state[X_PREVIEWED]),
+        "target": float(state[X_TARGET]),
+        "target_rate": float(state[X_TARGET_RATE]),
+        "u_ff": float(state[X_WSTAR]),
+        "plan_horizon": int(state[X_PLAN_FILLED]),
     }
