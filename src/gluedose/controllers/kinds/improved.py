@@ -626,6 +626,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
 
     # NN: which candidate plant the law acts for
     a = int(x[X_ACTIVE])
+    a_before = a
     if p[P_ADAPT] != 0.0:
         step = x[X_STEP]
         # noise band z²·(1 − λ)·σ̂² (log-likelihood ratio of a z-sigma event, bank docstring)
@@ -661,15 +662,21 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
         # and the law's target at the prediction time θ_a: yd(θ_a), ẏd(θ_a)
         h = p[P_DT]
         yd, vd, ad = preview_target(p, q, x, p[o + U_THETA] + 0.5 * h)
-        acc = ad if p[P_ORDER] == 2.0 else 0.0
-        w_star = (acc + p[o + U_A1] * vd + p[o + U_A0] * yd) / p[o + U_B]
+        if p[P_ORDER] == 2.0:
+            w_star = (ad + p[o + U_A1] * vd + p[o + U_A0] * yd) / p[o + U_B]
+        else:
+            w_star = (vd + p[o + U_A0] * yd) / p[o + U_B]
         target = yd - 0.5 * h * vd
-        rate = vd - 0.5 * h * acc
+        rate = vd - 0.5 * h * ad
+        # rate of u_ff (behind a rate limit the pump's rate is the law's plus this one)
+        same = x[X_PREVIEWED] != 0.0 and a == a_before
+        w_rate = (w_star - x[X_WSTAR]) / h if same else 0.0
         x[q[Q_PV]] = 0.0  # consumed: a sample without a new preview has none
     else:
         w_star = rbar * p[o + U_KINV]
         target = rbar
         rate = 0.0
+        w_rate = 0.0
     e1 = yp - target
     e2 = vp - rate
 
@@ -688,6 +695,10 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
                 e1, e2, v0, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
                 p[P_RATE_PLAN], p[P_RATE], p[P_DT], p[P_C_T], p[P_K_S], p[P_K_SW],
             )
+            if previewing and mode != 0.0:
+                # the law's rate is that of v = u + d̂ − u_ff: the pump's is it plus u̇_ff
+                w_pump = (v - v0) / p[P_DT] + w_rate
+                v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w_pump))
         else:
             v, sigma = surface_smc_law(
                 e1, e2, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
@@ -697,11 +708,15 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
         # first order behind a rate limit: the surface of (e1, ė1), input w = v̇ in ±R
         #   ė1 = −a0·e1 + b·v0 (with a preview too: v0 is relative to u_ff)
         e2 = -p[o + U_A0] * e1 + p[o + U_B] * v0
+        if previewing:
+            # the model's ẏp − ṙ_target with u_ff and the target taken h/2 apart (above)
+            e2 += 0.5 * p[P_DT] * w_rate * p[o + U_B]
         w, sigma = surface_smc_law(
             e1, e2, -p[P_RATE_PLAN], p[P_RATE_PLAN], 0.0, p[o + U_A0], p[o + U_B], p, m,
             p[P_C_T], p[P_K_S], p[P_RATE],
         )
-        v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w))
+        # the pump's rate is the law's (that of v) plus the feedforward's, u̇_ff
+        v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w + w_rate if previewing else w))
         mode = 1.0
     else:
         v, sigma = first_order_law(e1, p[o + U_A0], p[o + U_B], p[P_C_T], p[P_K_SW])
@@ -1028,6 +1043,9 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
             "nn_gate": "|dy_ref/dt| > 0.05·|Δr|/τ1 (nominal lags, dead time 0.7·θ)",
             "measurement_noise": "estimated online from the second differences of the nominal "
             "unit's residual (memory τ1), unless given",
+            "preview_smoothing": "1/bandwidth (σ of the Gaussian smoother of a previewed setpoint)",
+            "preview_memory": "preview_smoothing/2 (forgetting time of the plan's forecast mean)",
+            "preview_window": "4·preview_smoothing either side",
         },
         "plan_margin": plan_margin,
         "clip_margin": clip_margin,
@@ -1047,6 +1065,10 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         "measurement_noise": noise if noise_given else "estimated",
         "nn_units": [list(f) for f in bank.factors],
         "bumpless_fade_time": ctx.bumpless_time,
+        "preview_smoothing": pv_sigma,
+        "preview_memory": pv_memory,
+        "preview_window": width,
+        "preview_capacity": capacity,
         **{f"nn_{key}": value for key, value in bank.report.items()},
     }
     size = x_hist + n_hist
