@@ -137,7 +137,8 @@ U_XNULL = U_XHOLD + 2  # state at rest with unit output and no input (integratin
 U_GAMR = U_XNULL + 2  # Γr (2) = ∫0^h e^(A(h−s))·B·s ds: response to a unit-slope ramp input
 U_GAMTR = U_GAMR + 2  # Γτr (2): the same over one dead time θ_j
 U_THETA = U_GAMTR + 2  # dead time θ_j [s]
-UB = U_THETA + 1
+U_MP = U_THETA + 1  # current-estimator gain while previewing (4; poles at −ω_p, module docstring)
+UB = U_MP + 4
 
 # Observer state block of unit j, at x[q[unit + Q_XS]]:
 S_ZETA = 0  # ζ (2): residual state (the plant state minus the delayed model's)
@@ -233,6 +234,7 @@ def bank_design(
     model: LinearModel,
     dt: float,
     omega_o: float,
+    omega_p: float,
     memory: float,
     zero_floor: float,
     ramp: bool,
@@ -251,6 +253,8 @@ def bank_design(
         Sample time h [s].
     omega_o : float
         Observer bandwidth [rad/s]: every unit's n + 1 estimator poles at e^(−ω_o·h).
+    omega_p : float
+        Observer bandwidth while the setpoint is previewed [rad/s] (the gain ``U_MP``).
     memory : float
         Score forgetting time T_J [s].
     ramp : bool
@@ -304,8 +308,9 @@ def bank_design(
             aug[:n, n + 1] = gamr_n
             aug[n, n + 1] = dt
             aug[n + 1, n + 1] = 1.0
-        poles = np.full(ne, math.exp(-omega_o * dt))
-        m_n = _ackermann_current(aug, np.append(c_n, np.zeros(ne - n))[None, :], poles)
+        c_aug = np.append(c_n, np.zeros(ne - n))[None, :]
+        m_n = _ackermann_current(aug, c_aug, np.full(ne, math.exp(-omega_o * dt)))
+        m_p = _ackermann_current(aug, c_aug, np.full(ne, math.exp(-omega_p * dt)))
         # two-state blocks; a first-order unit's second state is identically zero
         phi, gam, cvec = np.zeros((2, 2)), np.zeros(2), np.zeros(2)
         phit, gamt, obs = np.zeros((2, 2)), np.zeros(2), np.zeros((2, 2))
@@ -314,9 +319,12 @@ def bank_design(
         phit[:n, :n], gamt[:n] = phit_n, gamt_n
         obs[0, :n], obs[1, :n] = c_ss[0], (c_ss @ a_ss)[0]
         gain_m[:n], gain_m[2] = m_n[:n], m_n[n]
+        gain_p = np.zeros(4)
+        gain_p[:n], gain_p[2] = m_p[:n], m_p[n]
         gamr, gamtr = np.zeros(2), np.zeros(2)
         if ramp:
             gain_m[3] = m_n[n + 1]
+            gain_p[3] = m_p[n + 1]
             gamr[:n], gamtr[:n] = gamr_n, gamtr_n
         integrating = a0 == 0.0
         x_hold, x_null = np.zeros(2), np.zeros(2)
@@ -339,6 +347,7 @@ def bank_design(
         blk[U_PHIT : U_PHIT + 4] = phit.ravel()
         blk[U_GAMT : U_GAMT + 2] = gamt
         blk[U_M : U_M + 4] = gain_m
+        blk[U_MP : U_MP + 4] = gain_p
         blk[U_GAMR : U_GAMR + 2] = gamr
         blk[U_GAMTR : U_GAMTR + 2] = gamtr
         blk[U_THETA] = th
@@ -408,8 +417,11 @@ def bank_observe(
     gate: float,
     alpha_r: float,
     start: bool,
+    previewing: bool,
 ) -> None:
     """Advance every unit to this sample with the previous applied input and measurement y.
+
+    ``previewing`` selects the estimator gain of a previewed setpoint (``U_MP``).
 
     ``start`` initialises instead, bumpless from any steady operating point: the models at
     rest under the applied input u0 = ``u_applied`` held forever (0 in a simulation; the
@@ -457,10 +469,11 @@ def bank_observe(
               + p[o + U_GAMR + 1] * dd)
         # r = y − C·xτ − C·ζ⁻;   [ζ; d̂; dḋ] = [ζ⁻; d̂⁻; dḋ] + M·r
         res = y - plant_output(pd, xd) - (p[o + U_C] * n1 + p[o + U_C + 1] * n2)
-        x[s + S_ZETA] = n1 + p[o + U_M] * res
-        x[s + S_ZETA + 1] = n2 + p[o + U_M + 1] * res
-        x[s + S_D] = dh + p[base + BH_DT] * dd + p[o + U_M + 2] * res
-        x[s + S_DD] = dd + p[o + U_M + 3] * res
+        g = o + (U_MP if previewing else U_M)
+        x[s + S_ZETA] = n1 + p[g] * res
+        x[s + S_ZETA + 1] = n2 + p[g + 1] * res
+        x[s + S_D] = dh + p[base + BH_DT] * dd + p[g + 2] * res
+        x[s + S_DD] = dd + p[g + 3] * res
         # r_f ← r_f + α_r·(r − r_f);   J ← λ·J + (1 − λ)·r_f²
         if alpha_r >= 1.0:
             rf = res

@@ -590,7 +590,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     floor = (p[P_FLOOR] * x[X_STEP]) ** 2
     share = nvar / (nvar + floor) if nvar > 0.0 else 0.0
     alpha_r = 1.0 / (1.0 + p[P_RES_FILTER] * share)
-    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start)
+    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start, x[q[Q_PV]] > 0.0)
     if not start:
         nominal = q[qb + QH_NOMINAL]
         noise_update(p, x, x[q[unit_index(qb, nominal) + Q_XS] + S_RES])
@@ -756,6 +756,7 @@ NN_GATE = 0.05
 NN_NOISE_Z = 2.0
 RESIDUAL_FILTER_PER_BANDWIDTH = 0.1
 PREVIEW_SMOOTHING_PER_BANDWIDTH = 1.0
+PREVIEW_OBSERVER_PER_BANDWIDTH = 0.5
 PREVIEW_WINDOW_SIGMAS = 4.0
 PREVIEW_MEMORY_PER_SMOOTHING = 0.5
 ZERO_FLOOR_PER_BANDWIDTH = 1e-3
@@ -888,6 +889,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     theta_eff = max(theta, MIN_DEAD_TIME_SAMPLES * h)
     omega = rd.positive("bandwidth", BANDWIDTH_TIMES_DEAD_TIME / theta_eff)
     omega_o = rd.positive("observer_bandwidth", OBSERVER_PER_BANDWIDTH * omega)
+    omega_p = rd.positive("preview_observer_bandwidth", PREVIEW_OBSERVER_PER_BANDWIDTH * omega)
     c_t = rd.positive("tail_rate", TAIL_PER_BANDWIDTH * omega)
     k_s = rd.positive("reaching_rate", REACHING_PER_BANDWIDTH * omega)
     plan_margin = rd.number("plan_margin", PLAN_MARGIN)
@@ -964,6 +966,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         model=model,
         dt=h,
         omega_o=omega_o,
+        omega_p=omega_p,
         memory=memory,
         zero_floor=ZERO_FLOOR_PER_BANDWIDTH * omega,
         ramp=disturbance_model == "ramp",
@@ -1021,6 +1024,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         },
         "bandwidth": omega,
         "observer_bandwidth": omega_o,
+        "preview_observer_bandwidth": omega_p,
         "tail_rate": c_t,
         "reaching_rate": k_s,
         "rate_max": rate,
@@ -1028,6 +1032,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         "rules": {
             "bandwidth": "2/θ (θ >= 20·dt)",
             "observer_bandwidth": "1·bandwidth",
+            "preview_observer_bandwidth": "0.5·bandwidth (while a setpoint is previewed)",
             "tail_rate": "2·bandwidth",
             "reaching_rate": "1·bandwidth",
             "plan/clip margins": "3 % / 1 % of the pump range; the plan uses (1 − 3 %) of the "
