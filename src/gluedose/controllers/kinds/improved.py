@@ -27,8 +27,12 @@ Structure (one sample; kernels in brackets)
 -------------------------------------------
 ::
 
-    r ──TD──► r̄ ──────────────────────────────┐
-              (setpoint_filter)                ▼
+    r ──TD──► r̄ ──────────────────────────────┐   (no preview: target r̄, w* = r̄/k)
+              (setpoint_filter)                │
+    r, preview ──► plan: forecast mean per instant (plan_update) ──► Gaussian smoother at
+              θ_a + h/2 (preview_target) ──► yd, ẏd, ÿd ──► target yd(t + θ_a),
+              w* = u_ff = model inverse of unit a (with a preview, item 8)
+                                               ▼
     y ──► NN observer: 75 candidate-plant ESOs fed u(t − θ_j)  ──► ŷp, dŷp/dt, d̂ of the
           (bank_observe, bank_select, bank_predict)                selected unit, one dead
           noise level σ̂ from the residuals (noise_update)          time ahead
@@ -115,6 +119,98 @@ flowmeter and a noisy setpoint) requires it:
    entering J is low-passed with the time constant T_r·σ̂²/(σ̂² + floor), so with a quiet
    flowmeter the raw residual is used and with a noisy one most of the white noise is kept out
    of every J_j (the model mismatch the selection must see is slow).
+8. **Preview: plan the pump so that the flow follows the previewed setpoint (issue 14).** A
+   caller that knows the future (the dosing line: the particles weighed 20-24 s before they
+   reach the blender) hands the setpoints of the coming samples before ``update``
+   (:meth:`~gluedose.controllers.KernelController.preview`, the protocol's preview block).
+   With a preview the TD is bypassed (no setpoint-filter lag, nothing is a step) and:
+
+   * *Plan.* Each preview is a new forecast of instants forecast before. The plan ring keeps,
+     per instant, the exponentially forgotten mean of what the forecasts said about it
+     (memory T_p; an instant seen for the first time takes its forecast as it is), and the
+     setpoints of the last W seconds (:func:`plan_update`). On the line successive forecasts
+     of one instant differ by ≈ 0.1 units from sample to sample (every lead is scaled by the
+     instantaneous encoder speed, 0.4 % white): taken as they come they drive TV(u) to
+     139 000 / 150 000 (surface / core, line-shift), averaged over T_p = 0.93 s to 12 800 /
+     13 000, for +0.007 / +0.014 MAD (a genuine change of the forecast, such as the case's
+     resin solids during a batch transfer, enters the plan T_p later).
+   * *Smoother.* The plan is smoothed with a Gaussian of σ_s = 1/ω over ±4σ_s
+     (:func:`preview_target`), and yd, ẏd, ÿd are the value and the derivatives of that one
+     smooth signal (the kernel's derivatives; exact for a constant, a ramp and a parabola):
+     the plan asks of the plant no faster motion than the feedback can still correct if the
+     model is wrong, and the weigher's white noise is removed above ω — without lag, since the
+     window is centred one dead time ahead, in the previewed future.
+   * *Feedforward: the model inverse with the dead time, on the selected unit a* (gain,
+     lags, dead time θ_a of the candidate the network chose):
+     u_ff = (ÿd + a1·ẏd + a0·yd)/b (first order: (ẏd + a0·yd)/b) evaluated at θ_a + h/2 (the
+     held input acts as a continuous one half a sample later). On the model the output is then
+     the smoothed setpoint exactly: y(t) = yd(t).
+   * *Feedback on what remains.* The law of items 4-6 is unchanged; it acts around u_ff instead
+     of the equilibrium input r̄/k and on the tracking error of the prediction, e1 = ŷp − yd,
+     e2 = dŷp/dt − ẏd at t + θ_a. With w* = u_ff the error dynamics are those of item 4
+     exactly (ë1 = −a0·e1 − a1·ė1 + b·v, v = u + d̂ − u_ff), so the surface, the usable
+     range V± = u_plan± + d̂ − u_ff and the reaching law carry over. Behind a rate limit the
+     pump's rate is the law's plus u̇_ff (the plan surface treats u_ff as constant over its
+     braking plan; the plan margin covers its motion).
+   * *Estimator and network.* The setpoint's motion is planned through the model, so the
+     estimator only follows the model error and the disturbance: while previewing its poles
+     are at −ω_p = −ω/2 (the flowmeter noise reaches u through half the bandwidth). The
+     network learns continuously while previewing (gate 1): the excitation is the plan the
+     feedforward drives through the plant, known and always present, and there are no
+     transitions (least J_j within the noise band, as between transitions). Without it the
+     nominal unit drives every plant of the box: over the pump variations of the line the
+     worst MAD was 1.68 / 1.78 % (gain +20 %, lags −20 %, dead time +30 %; 0.25 / 0.27 % with
+     it) and the median 0.44 / 0.49 % (0.25 / 0.27 %).
+
+   Without a preview (``x[offset] = 0``, every square-wave scenario, the batch engine)
+   nothing of this runs: plant-scale and plant-scale-noise are bit-identical to the design
+   without it. A preview is used for one sample: the kernel clears its block after use.
+
+The shift bias on the line (issue 14; line-shift, improved without a preview)
+-----------------------------------------------------------------------------
+Without a preview the loop delivered +0.114 / +0.062 % resin (surface / core) above the
+recipe (smith-pi: +0.005 / −0.009 %), with the flowmeter noise off still +0.098 / +0.061 %,
+with the weigher's noise off −0.007 / −0.012 %. Replaying the setpoint the loop got (loop
+units; nominal plant, nn off, noise-free flowmeter) gave the bias again, +0.025 / +0.016 units
+(of a flow of 20.6 / 21.9 units), and separated its two causes, both in the TD of item 5 and
+what it feeds into the law:
+
+* *The TD's step detector is a biased estimator of a noisy setpoint.* The weigher's noise on
+  the setpoint (std 0.26 / 0.18 units per sample, interpolated at encoder positions, its
+  increments skewed +0.27) crosses the 0.5-unit step threshold on a large share of samples;
+  each crossing passes the noisy sample at once as a "step", so r̄ keeps the extremes of the
+  noise: mean(r̄ − r) = +0.013 / +0.019 units (+0.064 / +0.088 %). A linear filter does not
+  do that (its mean is the input's); with Gaussian white noise of the same std on the same
+  slow setpoint the TD's mean error is −0.0002 / +0.002.
+* *The law's gain on those steps drives the pump into its nearer limit.* A step of δ units
+  moves u by ≈ 35·δ; the surface's operating point (u ≈ 6.9) is 21 units from the lower clip
+  and 28 from the upper, so the law's output sat on the lower clip on 5.6 % of the samples
+  and on the upper on 2.2 %: mean(u_applied − u_law) = +0.25 units, +0.012 units of flow
+  (+0.057 %). With the pump limits widened (same threshold) the surface's loop part fell to
+  +0.005; on the core (u ≈ 10) both clips are hit (0.8 % / 1.4 %) and the loop part is −0.003.
+
+The integral action (d̂) cannot remove either: it closes the loop on ŷp − r̄, and r̄ and the
+clipped law are the biased parts. With a preview both causes are gone at their source: no TD
+(the smoother is linear and centred, so its mean is the setpoint's), no steps, and the law acts
+on a small tracking error in its linear range: no sample on a clip, TV(u) 12 800 / 13 000
+instead of 216 000 / 104 000, shift error +0.005 / −0.009 % (the floor, a perfect loop, has
+−0.001 / +0.008 %; the core's −0.009 % is mostly the case's resin solids drifting during batch
+transfers, which no preview knows and the loop follows one loop delay late). The no-preview
+path keeps the TD as it is (plant-scale is pinned): a setpoint whose noise crosses the step
+threshold still biases it (Limits, below).
+
+On the line (line-shift, dt = 0.1 s, defaults) with the preview: MAD 0.243 / 0.254 % (smith-pi
+0.445 / 0.498, the floor 0.161 / 0.090), over 8 random pumps and the 8 corners of the box worst
+0.287 / 0.313 (smith-pi 0.997 / 1.108). Searched on the line, each alone around the others: σ_s
+trades MAD for TV(u) — 0.75 / 1.0 / 1.25 / 1.5 / 1.87 / 2.5 s gave MAD 0.215 / 0.214 / 0.219 /
+0.227 / 0.243 / 0.281 (surface; core 0.203 / 0.206 / 0.216 / 0.230 / 0.254 / 0.301) with
+TV(u) 60 400 / 30 600 / 20 400 / 15 900 / 12 800 / 10 400 (at 0.75 s u_ff leaves the pump
+range at the core's recipe step, shift error −0.026 %); T_p ∈ {0, 0.47, 0.93} s: TV(u)
+139 000 / 21 200 / 12 800 for MAD 0.236 / 0.239 / 0.243; ω_p/ω ∈ {1, 0.65, 0.5} (with
+T_p = 1 s): TV(u) 36 200 / 16 600 / 12 800 for the same MAD ± 0.004, worst MAD over the pumps
+0.323 / 0.291 / 0.287 (core 0.321 / 0.309 / 0.313). σ_s = 1/ω keeps the rule of item 8 and
+TV(u) at 0.4 / 0.6 × smith-pi's; ``preview_smoothing = 1.0`` buys 0.03 / 0.05 MAD for
+smith-pi's TV(u).
 
 Where the losses on a real pump came from (issue 15; plant-scale-noise, nominal plant)
 ----------------------------------------------------------------------------------------
@@ -204,6 +300,11 @@ noise estimate             memory τ1                            (σ̂ of plant-
 selection hysteresis       5e−3·|Δr| [output units]
 learning gate              |ẏ_ref| > 0.05·|Δr|/τ1, reference
                            model: nominal lags, dead time 0.7·θ
+                           (1 while previewing)
+preview smoother σ_s       1/ω, window ±4·σ_s                   1.87 s, ±7.46 s
+forecast memory T_p        σ_s/2                                0.93 s
+observer while previewing  ω_p = ω/2                            0.268 rad/s
+preview capacity           1.3·θ + h/2 + 4·σ_s ahead            12.3 s (125 samples at 0.1 s)
 =========================  ===================================  ===========================
 
 |Δr| is the last setpoint step. Without pump limits the surface reduces to its linear tail, K
@@ -251,6 +352,11 @@ disturbance_model
     rate, and the law meets the disturbance predicted over the dead time, d̂ + θ·dḋ
     (plant-scale 516.2 instead of 527.8, but twice the noise TV(u): 2012 instead of 977 on
     plant-scale-noise, IAE 516.9).
+preview_smoothing, preview_memory
+    σ_s [s] of the Gaussian smoother of a previewed setpoint, and T_p [s] of the plan's
+    forecast mean (0: the newest forecast only).
+preview_observer_bandwidth
+    ω_p [rad/s]: the estimator poles while a setpoint is previewed.
 
 State layout (``controller.signals()`` names it; :func:`improved_signals` decodes a snapshot)
 ---------------------------------------------------------------------------------------------
@@ -261,7 +367,12 @@ sign and size of the last setpoint step; ``X_GATE`` learning gate; ``X_TRANSITIO
 ``X_VP`` predicted output and rate one dead time ahead; ``X_SIGMA`` sliding variable;
 ``X_ULAW`` law output before the clip; ``X_DHAT`` total disturbance of the active unit [input
 units]; ``X_SWITCHES`` number of unit changes; ``X_BUMP`` the bumpless offset; ``X_NVAR`` σ̂²;
-``X_NFLOOR`` N̂; ``X_MODE`` which surface acted (rate-limited or ideal/tail). Unit j's
+``X_NFLOOR`` N̂; ``X_MODE`` which surface acted (rate-limited or ideal/tail); ``X_PREVIEWED``
+whether the law tracked a preview; ``X_TARGET``, ``X_TARGET_RATE`` what it drove ŷp and
+dŷp/dt to; ``X_WSTAR`` the input it acted around (r̄/k or u_ff); ``X_HIST_HEAD``,
+``X_PLAN_FILLED`` the plan ring's slot of now and how many future samples it holds. The
+preview block (``ControllerSpec.preview``: the count, then the values) is at ``x[q[Q_PV]]``
+and the plan ring (H past samples, now, and the capacity ahead) at ``x[q[Q_HIST]]``. Unit j's
 observer block (ζ1, ζ2, d̂, J, residual, filtered residual, dḋ) is at
 ``x[q[unit_index(j) + Q_XS]]`` (layouts ``Q_*`` and ``S_*`` of
 :mod:`gluedose.controllers._improved_bank`); integer offsets are in ``q`` (``Q_*``).
@@ -280,6 +391,16 @@ time constant τ1. The noise estimate assumes white flowmeter noise: a filtered 
 flowmeter signal has smaller second differences, so give ``measurement_noise`` for it. The
 candidate box of the other model classes is the same ±20 % / ±30 % around their model; their
 robustness is not studied here (the sweep's plant perturbations need real lags).
+
+With a preview: the plan's smoothness is fixed (σ_s), not planned within the pump limits — a
+setpoint step in the preview much larger than the line's (6.7 % of the flow) asks u_ff beyond
+the range and the clipped part is not made up later. Behind a rate limit the plan surface
+treats u_ff as constant (first order: the output follows the smoothed preview within 4e−3 of
+a 2-unit sine, against 3e−5 without the ramp). What the forecast gets wrong (the resin solids
+of a case during a batch transfer, a belt-speed change within the lead) reaches the loop only
+as the forecast corrects itself. Over the pump variations the core's worst shift error is
+−0.033 % (nominal −0.009 %). Without a preview the TD's bias on a noisy setpoint (above) is
+unchanged.
 """
 
 from __future__ import annotations
