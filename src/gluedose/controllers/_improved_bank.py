@@ -67,7 +67,9 @@ Unit j (all in the tf2ss coordinates of :func:`gluedose.plants.discretise`):
     models advance with the applied u:  x0_j (delay-free), xτ_j (with dead time θ_j)
     ESO on the residual output, disturbance d_j in input units [ZG14]:
       ζ⁻ = Φ_j·ζ + Γ_j·d̂,   r_j = y − C·xτ_j − C·ζ⁻   (a-priori residual)
-      [ζ; d̂] = [ζ⁻; d̂] + M_j·r_j                      (current estimator [FPW98])
+      [ζ; d̂] = [ζ⁻; d̂] + M_j·r_j                      (current estimator [FPW98]; while the
+                                                      setpoint is previewed the gain Mp_j of
+                                                      poles at e^(−ω_p·h), ``U_MP``)
     filter:     r_f ← r_f + α_r·(r_j − r_f),  α_r = 1 − exp(−h/T_r)
     score:      J_j ← λ·J_j + (1 − λ)·r_f²,  λ = exp(−gate·h/T_J)
     prediction: x_p = x0_j + Φτ_j·ζ + Γτ_j·d̂,  [ŷp, dŷp/dt] = O_j·x_p   [NC07]
