@@ -136,7 +136,8 @@ flowmeter and a noisy setpoint) requires it:
      resin solids during a batch transfer, enters the plan T_p later).
    * *Smoother.* The plan is smoothed with a Gaussian of σ_s = 1/ω over ±4σ_s
      (:func:`preview_target`), and yd, ẏd, ÿd are the value and the derivatives of that one
-     smooth signal (the kernel's derivatives; exact for a constant, a ramp and a parabola):
+     smooth signal (the kernel's derivatives, as a weighted parabola fit: exact for a
+     parabola):
      the plan asks of the plant no faster motion than the feedback can still correct if the
      model is wrong, and the weigher's white noise is removed above ω — without lag, since the
      window is centred one dead time ahead, in the previewed future.
@@ -623,15 +624,14 @@ def preview_target(
 
     The plan (:func:`plan_update`) at τ_i = i·h (i <= 0: the past and now, i > 0: the
     forecast future, held at its last planned value beyond) is smoothed with a Gaussian of
-    standard deviation σ_s over |τ_i − tc| <= W, and the derivatives come from the kernel's,
-    so they are those of one smooth signal r_s = g * r:
+    standard deviation σ_s over |τ_i − tc| <= W. The derivatives are the Gaussian-weighted
+    least-squares fit of a parabola c0 + c1·s + c2·s²/2 (s = τ − tc) — on a symmetric window
+    exactly the Gaussian's derivative kernels, s·k and (s² − σ²)·k, so they are those of the
+    smoothed signal, and exact for a parabola on any window:
 
-        k_i = exp(−s_i²/2σ²),  s_i = τ_i − tc,  κ_i = (s_i²/σ² − 1)·k_i
-        r_s   = Σ k_i r_i / Σ k_i
-        ṙ_s   = Σ k_i s_i r_i / Σ k_i s_i²
-        r̈_s   = (Σ κ_i r_i − c·Σ k_i r_i) / (Σ κ_i s_i²/2 − c·Σ k_i s_i²/2),  c = Σ κ_i / Σ k_i
-
-    (the discrete normalisations make a constant, a ramp and a parabola come out exactly).
+        k_i = exp(−s_i²/2σ²),  M_j = Σ k_i s_i^j,  B_j = Σ k_i s_i^j r_i
+        r_s = B0/M0;   [M0 M1 M2/2; M1 M2 M3/2; M2/2 M3/2 M4/4]·[c0; c1; c2] = [B0; B1; B2/2]
+        ṙ_s = c1,  r̈_s = c2
     """
     h = p[P_DT]
     sigma = p[P_PV_SIGMA]
@@ -642,8 +642,8 @@ def preview_target(
     filled = int(x[X_PLAN_FILLED])
     i_lo = max(math.ceil((tc - width) / h), 1 - past)
     i_hi = math.floor((tc + width) / h)
-    inv = 1.0 / (sigma * sigma)
-    a0 = a2 = b0 = b1 = c0 = c1 = c2 = d2 = 0.0
+    inv = 0.5 / (sigma * sigma)
+    m0 = m1 = m2 = m3 = m4 = b0 = b1 = b2 = 0.0
     for i in range(i_lo, i_hi + 1):
         j = head + min(i, filled)
         if j < 0:
@@ -653,18 +653,26 @@ def preview_target(
         v = x[ring + j]
         s = i * h - tc
         s2 = s * s
-        k = math.exp(-0.5 * s2 * inv)
-        kq = (s2 * inv - 1.0) * k
-        a0 += k
-        a2 += k * s2
+        k = math.exp(-s2 * inv)
+        m0 += k
+        m1 += k * s
+        m2 += k * s2
+        m3 += k * s2 * s
+        m4 += k * s2 * s2
         b0 += k * v
         b1 += k * s * v
-        c0 += kq
-        c1 += kq * v
-        c2 += 0.5 * kq * s2
-        d2 += 0.5 * k * s2
-    c = c0 / a0
-    return b0 / a0, b1 / a2, (c1 - c * b0) / (c2 - c * d2)
+        b2 += k * s2 * v
+    # Cramer's rule on the symmetric 3×3 system (second and third unknowns)
+    a11, a12, a13 = m0, m1, 0.5 * m2
+    a22, a23, a33 = m2, 0.5 * m3, 0.25 * m4
+    r1, r2, r3 = b0, b1, 0.5 * b2
+    det = (a11 * (a22 * a33 - a23 * a23) - a12 * (a12 * a33 - a23 * a13)
+           + a13 * (a12 * a23 - a22 * a13))
+    c1 = (a11 * (r2 * a33 - a23 * r3) - r1 * (a12 * a33 - a23 * a13)
+          + a13 * (a12 * r3 - r2 * a13)) / det
+    c2 = (a11 * (a22 * r3 - r2 * a23) - a12 * (a12 * r3 - r2 * a13)
+          + r1 * (a12 * a23 - a22 * a13)) / det
+    return b0 / m0, c1, c2
 
 
 @kernel
