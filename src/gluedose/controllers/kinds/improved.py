@@ -679,11 +679,13 @@ def preview_target(
 def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: float) -> float:
     """One sample of kind ``improved`` (module docstring); return u_k.
 
-    Order: the learning gate from the reference model; every unit of the bank advances with
-    the applied u_{k−1} and y_k; the noise estimate and the noise floor of the scores; the TD
-    filters r_k; the network selects a unit; its prediction one dead time ahead enters the
-    sliding-mode law (ideal pump, or rate-limited pump, for the model's order); u_k is clipped
-    to the limits and the bumpless offset added
+    Order: the learning gate from the reference model (1 while previewing); every unit of the
+    bank advances with the applied u_{k−1} and y_k; the noise estimate and the noise floor of
+    the scores; the plan takes r_k and the preview, and the TD filters r_k (not when
+    previewing); the network selects a unit; its prediction one dead time ahead enters the
+    sliding-mode law (ideal pump, or rate-limited pump, for the model's order) around r̄/k, or
+    around the model inverse of the smoothed plan with its target one dead time ahead; u_k is
+    clipped to the limits and the bumpless offset added
     (:func:`~gluedose.controllers._protocol.bumpless_offset`).
     """
     base = q[Q_BANK]
@@ -691,6 +693,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     pr = p[q[Q_REF] : q[Q_REF_END]]
     xr = x[q[Q_XREF] : q[Q_XREF_END]]
     start = x[X_STARTED] == 0.0
+    previewing = x[q[Q_PV]] > 0.0
     gate = 0.0
     if start:
         x[X_STARTED] = 1.0
@@ -710,7 +713,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
                 v_ref = (y_ref - x[X_YREF]) / p[P_DT]
             gate = min(1.0, max(0.0, abs(v_ref) * p[P_TAU1] / (p[P_GATE] * step) - 1.0))
         x[X_YREF] = y_ref
-    if x[q[Q_PV]] > 0.0 and not start:
+    if previewing and not start:
         gate = 1.0  # while previewing the network learns continuously (module docstring)
     x[X_GATE] = gate
     # residual filter as slow as the noise needs: time constant T_r·s, s = σ̂²/(σ̂² + floor)
@@ -719,7 +722,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     floor = (p[P_FLOOR] * x[X_STEP]) ** 2
     share = nvar / (nvar + floor) if nvar > 0.0 else 0.0
     alpha_r = 1.0 / (1.0 + p[P_RES_FILTER] * share)
-    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start, x[q[Q_PV]] > 0.0)
+    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start, previewing)
     if not start:
         nominal = q[qb + QH_NOMINAL]
         noise_update(p, x, x[q[unit_index(qb, nominal) + Q_XS] + S_RES])
@@ -731,7 +734,6 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
 
     # TD: setpoint filter; a step opens a transition. A previewed setpoint passes unfiltered:
     # the law tracks the smoothed preview instead (preview_target), and nothing is a step.
-    previewing = x[q[Q_PV]] > 0.0
     plan_update(p, q, x, r, start)
     if previewing:
         rbar, jump = r, 0.0
