@@ -137,10 +137,9 @@ flowmeter and a noisy setpoint) requires it:
    * *Smoother.* The plan is smoothed with a Gaussian of σ_s = 1/ω over ±4σ_s
      (:func:`preview_target`), and yd, ẏd, ÿd are the value and the derivatives of that one
      smooth signal (the kernel's derivatives, as a weighted parabola fit: exact for a
-     parabola):
-     the plan asks of the plant no faster motion than the feedback can still correct if the
-     model is wrong, and the weigher's white noise is removed above ω — without lag, since the
-     window is centred one dead time ahead, in the previewed future.
+     parabola): the plan asks of the plant no faster motion than the feedback can still
+     correct if the model is wrong, and the weigher's white noise is removed above ω — without
+     lag, since the window is centred one dead time ahead, in the previewed future.
    * *Feedforward: the model inverse with the dead time, on the selected unit a* (gain,
      lags, dead time θ_a of the candidate the network chose):
      u_ff = (ÿd + a1·ẏd + a0·yd)/b (first order: (ẏd + a0·yd)/b) evaluated at θ_a + h/2 (the
@@ -194,11 +193,14 @@ The integral action (d̂) cannot remove either: it closes the loop on ŷp − r�
 clipped law are the biased parts. With a preview both causes are gone at their source: no TD
 (the smoother is linear and centred, so its mean is the setpoint's), no steps, and the law acts
 on a small tracking error in its linear range: no sample on a clip, TV(u) 12 800 / 13 000
-instead of 216 000 / 104 000, shift error +0.005 / −0.009 % (the floor, a perfect loop, has
-−0.001 / +0.008 %; the core's −0.009 % is mostly the case's resin solids drifting during batch
-transfers, which no preview knows and the loop follows one loop delay late). The no-preview
-path keeps the TD as it is (plant-scale is pinned): a setpoint whose noise crosses the step
-threshold still biases it (Limits, below).
+instead of 216 000 / 104 000, shift error +0.005 / −0.010 % (the floor, a perfect loop, has
+−0.001 / +0.008 %). What is left of the core's is a forecast error, not the loop's: on a
+noise-free shift the loop delivered −0.018 % against the requirement it was given, −0.020 %
+of it in the 300 s of the belt-speed change (0.50 → 0.55 m/s over 20 s): every forecast
+extrapolates the speed of its sample, so during the ramp the plan is low, and the loop meets
+the requirement only as the forecasts correct themselves. The no-preview path keeps the TD as
+it is (plant-scale is pinned): a setpoint whose noise crosses the step threshold still biases
+it (Limits, below).
 
 On the line (line-shift, dt = 0.1 s, defaults) with the preview: MAD 0.243 / 0.254 % (smith-pi
 0.445 / 0.498, the floor 0.161 / 0.090), over 8 random pumps and the 8 corners of the box worst
@@ -208,7 +210,7 @@ trades MAD for TV(u) — 0.75 / 1.0 / 1.25 / 1.5 / 1.87 / 2.5 s gave MAD 0.215 /
 TV(u) 60 400 / 30 600 / 20 400 / 15 900 / 12 800 / 10 400 (at 0.75 s u_ff leaves the pump
 range at the core's recipe step, shift error −0.026 %); T_p ∈ {0, 0.47, 0.93} s: TV(u)
 139 000 / 21 200 / 12 800 for MAD 0.236 / 0.239 / 0.243; ω_p/ω ∈ {1, 0.65, 0.5} (with
-T_p = 1 s): TV(u) 36 200 / 16 600 / 12 800 for the same MAD ± 0.004, worst MAD over the pumps
+T_p ≈ 1 s): TV(u) 36 200 / 16 600 / 12 800 for the same MAD ± 0.004, worst MAD over the pumps
 0.323 / 0.291 / 0.287 (core 0.321 / 0.309 / 0.313). σ_s = 1/ω keeps the rule of item 8 and
 TV(u) at 0.4 / 0.6 × smith-pi's; ``preview_smoothing = 1.0`` buys 0.03 / 0.05 MAD for
 smith-pi's TV(u).
@@ -400,7 +402,7 @@ treats u_ff as constant (first order: the output follows the smoothed preview wi
 a 2-unit sine, against 3e−5 without the ramp). What the forecast gets wrong (the resin solids
 of a case during a batch transfer, a belt-speed change within the lead) reaches the loop only
 as the forecast corrects itself. Over the pump variations the core's worst shift error is
-−0.033 % (nominal −0.009 %). Without a preview the TD's bias on a noisy setpoint (above) is
+−0.032 % (nominal −0.010 %). Without a preview the TD's bias on a noisy setpoint (above) is
 unchanged.
 """
 
