@@ -27,8 +27,12 @@ Structure (one sample; kernels in brackets)
 -------------------------------------------
 ::
 
-    r ──TD──► r̄ ──────────────────────────────┐
-              (setpoint_filter)                ▼
+    r ──TD──► r̄ ──────────────────────────────┐   (no preview: target r̄, w* = r̄/k)
+              (setpoint_filter)                │
+    r, preview ──► plan: forecast mean per instant (plan_update) ──► Gaussian smoother at
+              θ_a + h/2 (preview_target) ──► yd, ẏd, ÿd ──► target yd(t + θ_a),
+              w* = u_ff = model inverse of unit a (with a preview, item 8)
+                                               ▼
     y ──► NN observer: 75 candidate-plant ESOs fed u(t − θ_j)  ──► ŷp, dŷp/dt, d̂ of the
           (bank_observe, bank_select, bank_predict)                selected unit, one dead
           noise level σ̂ from the residuals (noise_update)          time ahead
@@ -115,6 +119,101 @@ flowmeter and a noisy setpoint) requires it:
    entering J is low-passed with the time constant T_r·σ̂²/(σ̂² + floor), so with a quiet
    flowmeter the raw residual is used and with a noisy one most of the white noise is kept out
    of every J_j (the model mismatch the selection must see is slow).
+8. **Preview: plan the pump so that the flow follows the previewed setpoint (issue 14).** A
+   caller that knows the future (the dosing line: the particles weighed 20-24 s before they
+   reach the blender) hands the setpoints of the coming samples before ``update``
+   (:meth:`~gluedose.controllers.KernelController.preview`, the protocol's preview block).
+   With a preview the TD is bypassed (no setpoint-filter lag, nothing is a step) and:
+
+   * *Plan.* Each preview is a new forecast of instants forecast before. The plan ring keeps,
+     per instant, the exponentially forgotten mean of what the forecasts said about it
+     (memory T_p; an instant seen for the first time takes its forecast as it is), and the
+     setpoints of the last W seconds (:func:`plan_update`). On the line successive forecasts
+     of one instant differ by ≈ 0.1 units from sample to sample (every lead is scaled by the
+     instantaneous encoder speed, 0.4 % white): taken as they come they drive TV(u) to
+     139 000 / 150 000 (surface / core, line-shift), averaged over T_p = 0.93 s to 12 800 /
+     13 000, for +0.007 / +0.014 MAD (a genuine change of the forecast, such as the case's
+     resin solids during a batch transfer, enters the plan T_p later).
+   * *Smoother.* The plan is smoothed with a Gaussian of σ_s = 1/ω over ±4σ_s
+     (:func:`preview_target`), and yd, ẏd, ÿd are the value and the derivatives of that one
+     smooth signal (the kernel's derivatives, as a weighted parabola fit: exact for a
+     parabola): the plan asks of the plant no faster motion than the feedback can still
+     correct if the model is wrong, and the weigher's white noise is removed above ω — without
+     lag, since the window is centred one dead time ahead, in the previewed future.
+   * *Feedforward: the model inverse with the dead time, on the selected unit a* (gain,
+     lags, dead time θ_a of the candidate the network chose):
+     u_ff = (ÿd + a1·ẏd + a0·yd)/b (first order: (ẏd + a0·yd)/b) evaluated at θ_a + h/2 (the
+     held input acts as a continuous one half a sample later). On the model the output is then
+     the smoothed setpoint exactly: y(t) = yd(t).
+   * *Feedback on what remains.* The law of items 4-6 is unchanged; it acts around u_ff instead
+     of the equilibrium input r̄/k and on the tracking error of the prediction, e1 = ŷp − yd,
+     e2 = dŷp/dt − ẏd at t + θ_a. With w* = u_ff the error dynamics are those of item 4
+     exactly (ë1 = −a0·e1 − a1·ė1 + b·v, v = u + d̂ − u_ff), so the surface, the usable
+     range V± = u_plan± + d̂ − u_ff and the reaching law carry over. Behind a rate limit the
+     pump's rate is the law's plus u̇_ff (the plan surface treats u_ff as constant over its
+     braking plan; the plan margin covers its motion).
+   * *Estimator and network.* The setpoint's motion is planned through the model, so the
+     estimator only follows the model error and the disturbance: while previewing its poles
+     are at −ω_p = −ω/2 (the flowmeter noise reaches u through half the bandwidth). The
+     network learns continuously while previewing (gate 1): the excitation is the plan the
+     feedforward drives through the plant, known and always present, and there are no
+     transitions (least J_j within the noise band, as between transitions). Without it the
+     nominal unit drives every plant of the box: over the pump variations of the line the
+     worst MAD was 1.68 / 1.78 % (gain +20 %, lags −20 %, dead time +30 %; 0.25 / 0.27 % with
+     it) and the median 0.44 / 0.49 % (0.25 / 0.27 %).
+
+   Without a preview (``x[offset] = 0``, every square-wave scenario, the batch engine)
+   nothing of this runs: plant-scale and plant-scale-noise are bit-identical to the design
+   without it. A preview is used for one sample: the kernel clears its block after use.
+
+The shift bias on the line (issue 14; line-shift, improved without a preview)
+-----------------------------------------------------------------------------
+Without a preview the loop delivered +0.114 / +0.062 % resin (surface / core) above the
+recipe (smith-pi: +0.005 / −0.009 %), with the flowmeter noise off still +0.098 / +0.061 %,
+with the weigher's noise off −0.007 / −0.012 %. Replaying the setpoint the loop got (loop
+units; nominal plant, nn off, noise-free flowmeter) gave the bias again, +0.025 / +0.016 units
+(of a flow of 20.6 / 21.9 units), and separated its two causes, both in the TD of item 5 and
+what it feeds into the law:
+
+* *The TD's step detector is a biased estimator of a noisy setpoint.* The weigher's noise on
+  the setpoint (std 0.26 / 0.18 units per sample, interpolated at encoder positions, its
+  increments skewed +0.27) crosses the 0.5-unit step threshold on a large share of samples;
+  each crossing passes the noisy sample at once as a "step", so r̄ keeps the extremes of the
+  noise: mean(r̄ − r) = +0.013 / +0.019 units (+0.064 / +0.088 %). A linear filter does not
+  do that (its mean is the input's); with Gaussian white noise of the same std on the same
+  slow setpoint the TD's mean error is −0.0002 / +0.002.
+* *The law's gain on those steps drives the pump into its nearer limit.* A step of δ units
+  moves u by ≈ 35·δ; the surface's operating point (u ≈ 6.9) is 21 units from the lower clip
+  and 28 from the upper, so the law's output sat on the lower clip on 5.6 % of the samples
+  and on the upper on 2.2 %: mean(u_applied − u_law) = +0.25 units, +0.012 units of flow
+  (+0.057 %). With the pump limits widened (same threshold) the surface's loop part fell to
+  +0.005; on the core (u ≈ 10) both clips are hit (0.8 % / 1.4 %) and the loop part is −0.003.
+
+The integral action (d̂) cannot remove either: it closes the loop on ŷp − r̄, and r̄ and the
+clipped law are the biased parts. With a preview both causes are gone at their source: no TD
+(the smoother is linear and centred, so its mean is the setpoint's), no steps, and the law acts
+on a small tracking error in its linear range: no sample on a clip, TV(u) 12 800 / 13 000
+instead of 216 000 / 104 000, shift error +0.005 / −0.010 % (the floor, a perfect loop, has
+−0.001 / +0.008 %). What is left of the core's is a forecast error, not the loop's: on a
+noise-free shift the loop delivered −0.018 % against the requirement it was given, −0.020 %
+of it in the 300 s of the belt-speed change (0.50 → 0.55 m/s over 20 s): every forecast
+extrapolates the speed of its sample, so during the ramp the plan is low, and the loop meets
+the requirement only as the forecasts correct themselves. The no-preview path keeps the TD as
+it is (plant-scale is pinned): a setpoint whose noise crosses the step threshold still biases
+it (Limits, below).
+
+On the line (line-shift, dt = 0.1 s, defaults) with the preview: MAD 0.243 / 0.254 % (smith-pi
+0.445 / 0.498, the floor 0.161 / 0.090), over 8 random pumps and the 8 corners of the box worst
+0.287 / 0.313 (smith-pi 0.997 / 1.108). Searched on the line, each alone around the others: σ_s
+trades MAD for TV(u) — 0.75 / 1.0 / 1.25 / 1.5 / 1.87 / 2.5 s gave MAD 0.215 / 0.214 / 0.219 /
+0.227 / 0.243 / 0.281 (surface; core 0.203 / 0.206 / 0.216 / 0.230 / 0.254 / 0.301) with
+TV(u) 60 400 / 30 600 / 20 400 / 15 900 / 12 800 / 10 400 (at 0.75 s u_ff leaves the pump
+range at the core's recipe step, shift error −0.026 %); T_p ∈ {0, 0.47, 0.93} s: TV(u)
+139 000 / 21 200 / 12 800 for MAD 0.236 / 0.239 / 0.243; ω_p/ω ∈ {1, 0.65, 0.5} (with
+T_p ≈ 1 s): TV(u) 36 200 / 16 600 / 12 800 for the same MAD ± 0.004, worst MAD over the pumps
+0.323 / 0.291 / 0.287 (core 0.321 / 0.309 / 0.313). σ_s = 1/ω keeps the rule of item 8 and
+TV(u) at 0.4 / 0.6 × smith-pi's; ``preview_smoothing = 1.0`` buys 0.03 / 0.05 MAD for
+smith-pi's TV(u).
 
 Where the losses on a real pump came from (issue 15; plant-scale-noise, nominal plant)
 ----------------------------------------------------------------------------------------
@@ -204,6 +303,11 @@ noise estimate             memory τ1                            (σ̂ of plant-
 selection hysteresis       5e−3·|Δr| [output units]
 learning gate              |ẏ_ref| > 0.05·|Δr|/τ1, reference
                            model: nominal lags, dead time 0.7·θ
+                           (1 while previewing)
+preview smoother σ_s       1/ω, window ±4·σ_s                   1.87 s, ±7.46 s
+forecast memory T_p        σ_s/2                                0.93 s
+observer while previewing  ω_p = ω/2                            0.268 rad/s
+preview capacity           1.3·θ + h/2 + 4·σ_s ahead            12.3 s (125 samples at 0.1 s)
 =========================  ===================================  ===========================
 
 |Δr| is the last setpoint step. Without pump limits the surface reduces to its linear tail, K
@@ -251,6 +355,11 @@ disturbance_model
     rate, and the law meets the disturbance predicted over the dead time, d̂ + θ·dḋ
     (plant-scale 516.2 instead of 527.8, but twice the noise TV(u): 2012 instead of 977 on
     plant-scale-noise, IAE 516.9).
+preview_smoothing, preview_memory
+    σ_s [s] of the Gaussian smoother of a previewed setpoint, and T_p [s] of the plan's
+    forecast mean (0: the newest forecast only).
+preview_observer_bandwidth
+    ω_p [rad/s]: the estimator poles while a setpoint is previewed.
 
 State layout (``controller.signals()`` names it; :func:`improved_signals` decodes a snapshot)
 ---------------------------------------------------------------------------------------------
@@ -261,7 +370,12 @@ sign and size of the last setpoint step; ``X_GATE`` learning gate; ``X_TRANSITIO
 ``X_VP`` predicted output and rate one dead time ahead; ``X_SIGMA`` sliding variable;
 ``X_ULAW`` law output before the clip; ``X_DHAT`` total disturbance of the active unit [input
 units]; ``X_SWITCHES`` number of unit changes; ``X_BUMP`` the bumpless offset; ``X_NVAR`` σ̂²;
-``X_NFLOOR`` N̂; ``X_MODE`` which surface acted (rate-limited or ideal/tail). Unit j's
+``X_NFLOOR`` N̂; ``X_MODE`` which surface acted (rate-limited or ideal/tail); ``X_PREVIEWED``
+whether the law tracked a preview; ``X_TARGET``, ``X_TARGET_RATE`` what it drove ŷp and
+dŷp/dt to; ``X_WSTAR`` the input it acted around (r̄/k or u_ff); ``X_HIST_HEAD``,
+``X_PLAN_FILLED`` the plan ring's slot of now and how many future samples it holds. The
+preview block (``ControllerSpec.preview``: the count, then the values) is at ``x[q[Q_PV]]``
+and the plan ring (H past samples, now, and the capacity ahead) at ``x[q[Q_HIST]]``. Unit j's
 observer block (ζ1, ζ2, d̂, J, residual, filtered residual, dḋ) is at
 ``x[q[unit_index(j) + Q_XS]]`` (layouts ``Q_*`` and ``S_*`` of
 :mod:`gluedose.controllers._improved_bank`); integer offsets are in ``q`` (``Q_*``).
@@ -280,6 +394,16 @@ time constant τ1. The noise estimate assumes white flowmeter noise: a filtered 
 flowmeter signal has smaller second differences, so give ``measurement_noise`` for it. The
 candidate box of the other model classes is the same ±20 % / ±30 % around their model; their
 robustness is not studied here (the sweep's plant perturbations need real lags).
+
+With a preview: the plan's smoothness is fixed (σ_s), not planned within the pump limits — a
+setpoint step in the preview much larger than the line's (6.7 % of the flow) asks u_ff beyond
+the range and the clipped part is not made up later. Behind a rate limit the plan surface
+treats u_ff as constant (first order: the output follows the smoothed preview within 4e−3 of
+a 2-unit sine, against 3e−5 without the ramp). What the forecast gets wrong (the resin solids
+of a case during a batch transfer, a belt-speed change within the lead) reaches the loop only
+as the forecast corrects itself. Over the pump variations the core's worst shift error is
+−0.032 % (nominal −0.010 %). Without a preview the TD's bias on a noisy setpoint (above) is
+unchanged.
 """
 
 from __future__ import annotations
@@ -304,6 +428,7 @@ from gluedose.controllers._improved_bank import (
     U_FACTORS,
     U_KINV,
     U_MODES,
+    U_THETA,
     bank_design,
     bank_grid,
     bank_observe,
@@ -358,14 +483,21 @@ P_NOISE = 27  # measurement noise σ given [output units]; < 0: estimated online
 P_NOISE_LAMBDA = 28  # forgetting per sample of the noise estimate
 P_NOISE_Z = 29  # z of the selection's noise band z²·(1 − λ)·σ̂²
 P_RES_FILTER = 30  # residual filter T_r over h (the filter's full time constant in samples)
-P_SIZE = 31
+P_PV_SIGMA = 31  # preview: σ_s of the Gaussian smoother of the previewed setpoint [s]
+P_PV_WIDTH = 32  # preview: half-width W of the smoother's window [s]
+P_PV_BETA = 33  # preview: weight β = 1 − e^(−h/T_p) of a new forecast in the plan
+P_SIZE = 34
 
 # ---- integer offsets q --------------------------------------------------------------------
 Q_REF, Q_REF_END = 0, 1  # parameter slice of the reference model (gate)
 Q_XREF, Q_XREF_END = 2, 3  # state slice of the reference model
 Q_BANK = 4  # offset of the bank's float block in p
 Q_QBANK = 5  # offset of the bank's integer block in q
-Q_SIZE = 6
+Q_PV = 6  # offset of the preview block in x: x[Q_PV] = n given, then the values
+Q_HIST = 7  # offset of the plan ring in x (setpoint plan from H − 1 samples ago to N ahead)
+Q_HIST_N = 8  # length of the plan ring, H + N + 1 [samples]
+Q_HIST_PAST = 9  # H: samples of the past the ring keeps (this one included)
+Q_SIZE = 10
 
 # ---- state vector x ------------------------------------------------------------------------
 # x[X_U_APPLIED], x[X_U_COMPUTED], x[X_MANUAL]: the protocol's slots
@@ -393,7 +525,13 @@ X_RES1, X_RES2 = X_COMMON + 20, X_COMMON + 21  # last two residuals of the nomin
 X_NFLOOR = X_COMMON + 22  # noise floor N̂ of the scores (gated like them) [output units²]
 X_MODE = X_COMMON + 23  # law: 0 tail / ideal-pump surface, 1 rate-limited surface
 X_YREF = X_COMMON + 24  # previous output of the reference model (first-order gate)
-X_HEAD = X_COMMON + 25  # first slot of the reference model's state
+X_HIST_HEAD = X_COMMON + 25  # slot of this sample's time in the plan ring
+X_PREVIEWED = X_COMMON + 26  # 1 if this sample's law tracked a previewed setpoint
+X_TARGET = X_COMMON + 27  # target of the law at the prediction time (r̄, or y_d(t + θ)) [output]
+X_TARGET_RATE = X_COMMON + 28  # its rate (0 without a preview) [output units/s]
+X_WSTAR = X_COMMON + 29  # input the law acts around: r̄/k, or the model inverse u_ff [input]
+X_PLAN_FILLED = X_COMMON + 30  # future samples the plan ring holds a forecast for
+X_HEAD = X_COMMON + 31  # first slot of the reference model's state
 
 
 @kernel
@@ -435,14 +573,121 @@ def noise_update(p: np.ndarray, x: np.ndarray, res: float) -> None:
 
 
 @kernel
+def plan_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, r: float, start: bool) -> None:
+    """Advance the plan ring one sample and merge this sample's setpoint and preview into it.
+
+    The ring holds the setpoint plan at the times k − H + 1 … k + N (slot of time k + i at
+    ``(head + i) mod (H + N + 1)``); ``x[X_PLAN_FILLED]`` future slots hold a plan. Each preview
+    is a new forecast of instants already forecast before, so a slot keeps the exponentially
+    forgotten mean of what the forecasts said about its instant, P ← P + β·(f − P),
+    β = 1 − e^(−h/T_p); an instant seen for the first time takes the forecast as it is. This
+    sample's setpoint is the forecast of now. Without a preview the plan is just the setpoint
+    (nothing is averaged, and the future is forgotten).
+    """
+    ring, size = q[Q_HIST], q[Q_HIST_N]
+    pv = q[Q_PV]
+    if start:
+        for i in range(size):
+            x[ring + i] = r
+        x[X_HIST_HEAD] = 0.0
+        x[X_PLAN_FILLED] = 0.0
+    head = int(x[X_HIST_HEAD])
+    if not start:
+        head += 1
+        if head >= size:
+            head = 0
+        x[X_HIST_HEAD] = float(head)
+    n = min(int(x[pv]), size - q[Q_HIST_PAST] - 1)
+    filled = int(x[X_PLAN_FILLED]) - (0 if start else 1)
+    beta = p[P_PV_BETA]
+    if n == 0 or filled < 0:
+        x[ring + head] = r
+    else:
+        x[ring + head] += beta * (r - x[ring + head])
+    if n == 0:
+        x[X_PLAN_FILLED] = 0.0
+        return
+    for i in range(1, n + 1):
+        j = head + i
+        if j >= size:
+            j -= size
+        if i <= filled:
+            x[ring + j] += beta * (x[pv + i] - x[ring + j])
+        else:
+            x[ring + j] = x[pv + i]
+    x[X_PLAN_FILLED] = float(max(filled, n))
+
+
+@kernel
+def preview_target(
+    p: np.ndarray, q: np.ndarray, x: np.ndarray, tc: float
+) -> tuple[float, float, float]:
+    """Smoothed setpoint plan and its first two derivatives at ``tc`` seconds ahead.
+
+    The plan (:func:`plan_update`) at τ_i = i·h (i <= 0: the past and now, i > 0: the
+    forecast future, held at its last planned value beyond) is smoothed with a Gaussian of
+    standard deviation σ_s over |τ_i − tc| <= W. The derivatives are the Gaussian-weighted
+    least-squares fit of a parabola c0 + c1·s + c2·s²/2 (s = τ − tc) — on a symmetric window
+    exactly the Gaussian's derivative kernels, s·k and (s² − σ²)·k, so they are those of the
+    smoothed signal, and exact for a parabola on any window:
+
+        k_i = exp(−s_i²/2σ²),  M_j = Σ k_i s_i^j,  B_j = Σ k_i s_i^j r_i
+        r_s = B0/M0;   [M0 M1 M2/2; M1 M2 M3/2; M2/2 M3/2 M4/4]·[c0; c1; c2] = [B0; B1; B2/2]
+        ṙ_s = c1,  r̈_s = c2
+    """
+    h = p[P_DT]
+    sigma = p[P_PV_SIGMA]
+    width = p[P_PV_WIDTH]
+    ring, size = q[Q_HIST], q[Q_HIST_N]
+    past = q[Q_HIST_PAST]
+    head = int(x[X_HIST_HEAD])
+    filled = int(x[X_PLAN_FILLED])
+    i_lo = max(math.ceil((tc - width) / h), 1 - past)
+    i_hi = math.floor((tc + width) / h)
+    inv = 0.5 / (sigma * sigma)
+    m0 = m1 = m2 = m3 = m4 = b0 = b1 = b2 = 0.0
+    for i in range(i_lo, i_hi + 1):
+        j = head + min(i, filled)
+        if j < 0:
+            j += size
+        elif j >= size:
+            j -= size
+        v = x[ring + j]
+        s = i * h - tc
+        s2 = s * s
+        k = math.exp(-s2 * inv)
+        m0 += k
+        m1 += k * s
+        m2 += k * s2
+        m3 += k * s2 * s
+        m4 += k * s2 * s2
+        b0 += k * v
+        b1 += k * s * v
+        b2 += k * s2 * v
+    # Cramer's rule on the symmetric 3×3 system (second and third unknowns)
+    a11, a12, a13 = m0, m1, 0.5 * m2
+    a22, a23, a33 = m2, 0.5 * m3, 0.25 * m4
+    r1, r2, r3 = b0, b1, 0.5 * b2
+    det = (a11 * (a22 * a33 - a23 * a23) - a12 * (a12 * a33 - a23 * a13)
+           + a13 * (a12 * a23 - a22 * a13))
+    c1 = (a11 * (r2 * a33 - a23 * r3) - r1 * (a12 * a33 - a23 * a13)
+          + a13 * (a12 * r3 - r2 * a13)) / det
+    c2 = (a11 * (a22 * r3 - r2 * a23) - a12 * (a12 * r3 - r2 * a13)
+          + r1 * (a12 * a23 - a22 * a13)) / det
+    return b0 / m0, c1, c2
+
+
+@kernel
 def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: float) -> float:
     """One sample of kind ``improved`` (module docstring); return u_k.
 
-    Order: the learning gate from the reference model; every unit of the bank advances with
-    the applied u_{k−1} and y_k; the noise estimate and the noise floor of the scores; the TD
-    filters r_k; the network selects a unit; its prediction one dead time ahead enters the
-    sliding-mode law (ideal pump, or rate-limited pump, for the model's order); u_k is clipped
-    to the limits and the bumpless offset added
+    Order: the learning gate from the reference model (1 while previewing); every unit of the
+    bank advances with the applied u_{k−1} and y_k; the noise estimate and the noise floor of
+    the scores; the plan takes r_k and the preview, and the TD filters r_k (not when
+    previewing); the network selects a unit; its prediction one dead time ahead enters the
+    sliding-mode law (ideal pump, or rate-limited pump, for the model's order) around r̄/k, or
+    around the model inverse of the smoothed plan with its target one dead time ahead; u_k is
+    clipped to the limits and the bumpless offset added
     (:func:`~gluedose.controllers._protocol.bumpless_offset`).
     """
     base = q[Q_BANK]
@@ -450,6 +695,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     pr = p[q[Q_REF] : q[Q_REF_END]]
     xr = x[q[Q_XREF] : q[Q_XREF_END]]
     start = x[X_STARTED] == 0.0
+    previewing = x[q[Q_PV]] > 0.0
     gate = 0.0
     if start:
         x[X_STARTED] = 1.0
@@ -469,6 +715,8 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
                 v_ref = (y_ref - x[X_YREF]) / p[P_DT]
             gate = min(1.0, max(0.0, abs(v_ref) * p[P_TAU1] / (p[P_GATE] * step) - 1.0))
         x[X_YREF] = y_ref
+    if previewing and not start:
+        gate = 1.0  # while previewing the network learns continuously (module docstring)
     x[X_GATE] = gate
     # residual filter as slow as the noise needs: time constant T_r·s, s = σ̂²/(σ̂² + floor)
     #   α_r = 1/(1 + (T_r/h)·s)   (s = 0: the raw residual)
@@ -476,7 +724,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     floor = (p[P_FLOOR] * x[X_STEP]) ** 2
     share = nvar / (nvar + floor) if nvar > 0.0 else 0.0
     alpha_r = 1.0 / (1.0 + p[P_RES_FILTER] * share)
-    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start)
+    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start, previewing)
     if not start:
         nominal = q[qb + QH_NOMINAL]
         noise_update(p, x, x[q[unit_index(qb, nominal) + Q_XS] + S_RES])
@@ -486,9 +734,15 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
         kappa = alpha_r / (2.0 - alpha_r)
         x[X_NFLOOR] = lam * x[X_NFLOOR] + (1.0 - lam) * kappa * x[X_NVAR]
 
-    # TD: setpoint filter; a step opens a transition
-    threshold = max(p[P_SP_THRESHOLD], p[P_SP_RELATIVE] * x[X_EXCURSION])
-    rbar, jump = setpoint_filter(x[X_RBAR], r, threshold, p[P_SP_ALPHA])
+    # TD: setpoint filter; a step opens a transition. A previewed setpoint passes unfiltered:
+    # the law tracks the smoothed preview instead (preview_target), and nothing is a step.
+    plan_update(p, q, x, r, start)
+    if previewing:
+        rbar, jump = r, 0.0
+        x[X_TRANSITION] = 0.0  # a transition open before the preview began ends with it
+    else:
+        threshold = max(p[P_SP_THRESHOLD], p[P_SP_RELATIVE] * x[X_EXCURSION])
+        rbar, jump = setpoint_filter(x[X_RBAR], r, threshold, p[P_SP_ALPHA])
     x[X_EXCURSION] = max(x[X_EXCURSION], abs(rbar - x[X_R0]))
     if jump != 0.0:
         x[X_DIR] = 1.0 if jump > 0.0 else -1.0
@@ -505,6 +759,7 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
 
     # NN: which candidate plant the law acts for
     a = int(x[X_ACTIVE])
+    a_before = a
     if p[P_ADAPT] != 0.0:
         step = x[X_STEP]
         # noise band z²·(1 − λ)·σ̂² (log-likelihood ratio of a z-sigma event, bank docstring)
@@ -533,9 +788,34 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     yp, vp = bank_predict(p, q, x, base, qb, a)
     d_hat = unit_disturbance(p, q, x, base, qb, a)
 
-    # SMC on the time-optimal surface, in the input relative to the target's equilibrium:
-    #   w* = r̄/k,  V± = u_plan± + d̂ − w*,  v0 = u_{k−1} + d̂ − w*,  u = w* + v − d̂
-    w_star = rbar * p[o + U_KINV]
+    if previewing:
+        # model inverse of the smoothed preview one dead time θ_a ahead (plus h/2: the held
+        # input acts as a continuous one half a sample later), on the selected unit:
+        #   u_ff = (ÿd + a1·ẏd + a0·yd)/b   (first order: (ẏd + a0·yd)/b, a1 = 0)
+        # and the law's target at the prediction time θ_a: yd(θ_a), ẏd(θ_a)
+        h = p[P_DT]
+        yd, vd, ad = preview_target(p, q, x, p[o + U_THETA] + 0.5 * h)
+        if p[P_ORDER] == 2.0:
+            w_star = (ad + p[o + U_A1] * vd + p[o + U_A0] * yd) / p[o + U_B]
+        else:
+            w_star = (vd + p[o + U_A0] * yd) / p[o + U_B]
+        target = yd - 0.5 * h * vd
+        rate = vd - 0.5 * h * ad
+        # rate of u_ff (behind a rate limit the pump's rate is the law's plus this one)
+        same = x[X_PREVIEWED] != 0.0 and a == a_before
+        w_rate = (w_star - x[X_WSTAR]) / h if same else 0.0
+        x[q[Q_PV]] = 0.0  # consumed: a sample without a new preview has none
+    else:
+        w_star = rbar * p[o + U_KINV]
+        target = rbar
+        rate = 0.0
+        w_rate = 0.0
+    e1 = yp - target
+    e2 = vp - rate
+
+    # SMC on the time-optimal surface, in the input relative to the target's equilibrium
+    # (with a preview: relative to the feedforward u_ff, the error dynamics are the same):
+    #   w* = r̄/k or u_ff,  V± = u_plan± + d̂ − w*,  v0 = u_{k−1} + d̂ − w*,  u = w* + v − d̂
     eps = p[P_V_EPS]
     v_lo = min(p[P_ULO_PLAN] + d_hat - w_star, -eps)
     v_hi = max(p[P_UHI_PLAN] + d_hat - w_star, eps)
@@ -545,26 +825,34 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     if p[P_ORDER] == 2.0:
         if math.isfinite(p[P_RATE]):
             v, sigma, mode = rate_limited_law(
-                yp - rbar, vp, v0, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
+                e1, e2, v0, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
                 p[P_RATE_PLAN], p[P_RATE], p[P_DT], p[P_C_T], p[P_K_S], p[P_K_SW],
             )
+            if previewing and mode != 0.0:
+                # the law's rate is that of v = u + d̂ − u_ff: the pump's is it plus u̇_ff
+                w_pump = (v - v0) / p[P_DT] + w_rate
+                v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w_pump))
         else:
             v, sigma = surface_smc_law(
-                yp - rbar, vp, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
+                e1, e2, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
                 p[P_C_T], p[P_K_S], p[P_K_SW],
             )
     elif math.isfinite(p[P_RATE]):
         # first order behind a rate limit: the surface of (e1, ė1), input w = v̇ in ±R
-        e1 = yp - rbar
+        #   ė1 = −a0·e1 + b·v0 (with a preview too: v0 is relative to u_ff)
         e2 = -p[o + U_A0] * e1 + p[o + U_B] * v0
+        if previewing:
+            # the model's ẏp − ṙ_target with u_ff and the target taken h/2 apart (above)
+            e2 += 0.5 * p[P_DT] * w_rate * p[o + U_B]
         w, sigma = surface_smc_law(
             e1, e2, -p[P_RATE_PLAN], p[P_RATE_PLAN], 0.0, p[o + U_A0], p[o + U_B], p, m,
             p[P_C_T], p[P_K_S], p[P_RATE],
         )
-        v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w))
+        # the pump's rate is the law's (that of v) plus the feedforward's, u̇_ff
+        v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w + w_rate if previewing else w))
         mode = 1.0
     else:
-        v, sigma = first_order_law(yp - rbar, p[o + U_A0], p[o + U_B], p[P_C_T], p[P_K_SW])
+        v, sigma = first_order_law(e1, p[o + U_A0], p[o + U_B], p[P_C_T], p[P_K_SW])
     u_law = w_star + v - d_hat
     u = bumpless_offset(x, X_BUMP, min(p[P_UHI], max(p[P_ULO], u_law)), p[P_BUMP_DECAY])
     x[X_YP] = yp
@@ -573,6 +861,10 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     x[X_ULAW] = u_law
     x[X_DHAT] = d_hat
     x[X_MODE] = mode
+    x[X_PREVIEWED] = 1.0 if previewing else 0.0
+    x[X_TARGET] = target
+    x[X_TARGET_RATE] = rate
+    x[X_WSTAR] = w_star
     x[X_U_APPLIED] = u
     x[X_U_COMPUTED] = u
     return u
@@ -596,6 +888,10 @@ NN_HYSTERESIS = 5e-3
 NN_GATE = 0.05
 NN_NOISE_Z = 2.0
 RESIDUAL_FILTER_PER_BANDWIDTH = 0.1
+PREVIEW_SMOOTHING_PER_BANDWIDTH = 1.0
+PREVIEW_OBSERVER_PER_BANDWIDTH = 0.5
+PREVIEW_WINDOW_SIGMAS = 4.0
+PREVIEW_MEMORY_PER_SMOOTHING = 0.5
 ZERO_FLOOR_PER_BANDWIDTH = 1e-3
 DISTURBANCE_MODEL = "constant"
 REAL_POLE_TOLERANCE = 1e-4  # |Im p|/|p| below which a pole is real
@@ -726,6 +1022,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     theta_eff = max(theta, MIN_DEAD_TIME_SAMPLES * h)
     omega = rd.positive("bandwidth", BANDWIDTH_TIMES_DEAD_TIME / theta_eff)
     omega_o = rd.positive("observer_bandwidth", OBSERVER_PER_BANDWIDTH * omega)
+    omega_p = rd.positive("preview_observer_bandwidth", PREVIEW_OBSERVER_PER_BANDWIDTH * omega)
     c_t = rd.positive("tail_rate", TAIL_PER_BANDWIDTH * omega)
     k_s = rd.positive("reaching_rate", REACHING_PER_BANDWIDTH * omega)
     plan_margin = rd.number("plan_margin", PLAN_MARGIN)
@@ -769,6 +1066,10 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     rate: float | None = ctx.rate_max
     if "rate_max" in params or rate is not None:
         rate = rd.positive("rate_max", math.inf if rate is None else rate)
+    pv_sigma = rd.positive("preview_smoothing", PREVIEW_SMOOTHING_PER_BANDWIDTH / omega)
+    pv_memory = rd.number("preview_memory", PREVIEW_MEMORY_PER_SMOOTHING * pv_sigma)
+    if not pv_memory >= 0.0:
+        raise ConfigError(f"[controller].preview_memory must be >= 0, got {pv_memory!r}")
     rd.done()
     if any(v != int(v) for v in points):
         raise ConfigError(f"[controller].nn_points must be whole numbers, got {list(points)}")
@@ -798,6 +1099,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         model=model,
         dt=h,
         omega_o=omega_o,
+        omega_p=omega_p,
         memory=memory,
         zero_floor=ZERO_FLOOR_PER_BANDWIDTH * omega,
         ramp=disturbance_model == "ramp",
@@ -828,11 +1130,24 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     head[P_NOISE_LAMBDA] = math.exp(-h / memory)
     head[P_NOISE_Z] = noise_z
     head[P_RES_FILTER] = t_r / h
+    # preview: the smoother's window reaches W = 4σ_s around the longest candidate dead time
+    # ahead, and W − (shortest dead time) into the past
+    width = PREVIEW_WINDOW_SIGMAS * pv_sigma
+    head[P_PV_SIGMA] = pv_sigma
+    head[P_PV_WIDTH] = width
+    theta_max = theta * max(f[2] for f in factors)
+    capacity = math.ceil((theta_max + 0.5 * h + width) / h) + 1
+    past = max(1, math.ceil((width - theta * t_min) / h) + 1)
+    n_hist = past + capacity + 1
+    head[P_PV_BETA] = -math.expm1(-h / pv_memory) if pv_memory > 0.0 else 1.0
+    x_pv = x_bank + bank.state_size
+    x_hist = x_pv + 1 + capacity
     pvec = np.concatenate([head, ref.params, bank.params])
     qhead = np.zeros(Q_SIZE, dtype=np.int64)
     qhead[[Q_REF, Q_REF_END, Q_XREF, Q_XREF_END]] = p_ref, p_bank, x_ref, x_bank
     qhead[Q_BANK] = p_bank
     qhead[Q_QBANK] = Q_SIZE
+    qhead[[Q_PV, Q_HIST, Q_HIST_N, Q_HIST_PAST]] = x_pv, x_hist, n_hist, past
     qvec = np.concatenate([qhead, bank.offsets])
     used: dict[str, Any] = {
         "model_class": model_class,
@@ -842,6 +1157,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         },
         "bandwidth": omega,
         "observer_bandwidth": omega_o,
+        "preview_observer_bandwidth": omega_p,
         "tail_rate": c_t,
         "reaching_rate": k_s,
         "rate_max": rate,
@@ -849,6 +1165,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         "rules": {
             "bandwidth": "2/θ (θ >= 20·dt)",
             "observer_bandwidth": "1·bandwidth",
+            "preview_observer_bandwidth": "0.5·bandwidth (while a setpoint is previewed)",
             "tail_rate": "2·bandwidth",
             "reaching_rate": "1·bandwidth",
             "plan/clip margins": "3 % / 1 % of the pump range; the plan uses (1 − 3 %) of the "
@@ -864,6 +1181,9 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
             "nn_gate": "|dy_ref/dt| > 0.05·|Δr|/τ1 (nominal lags, dead time 0.7·θ)",
             "measurement_noise": "estimated online from the second differences of the nominal "
             "unit's residual (memory τ1), unless given",
+            "preview_smoothing": "1/bandwidth (σ of the Gaussian smoother of a previewed setpoint)",
+            "preview_memory": "preview_smoothing/2 (forgetting time of the plan's forecast mean)",
+            "preview_window": "4·preview_smoothing either side",
         },
         "plan_margin": plan_margin,
         "clip_margin": clip_margin,
@@ -883,12 +1203,17 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         "measurement_noise": noise if noise_given else "estimated",
         "nn_units": [list(f) for f in bank.factors],
         "bumpless_fade_time": ctx.bumpless_time,
+        "preview_smoothing": pv_sigma,
+        "preview_memory": pv_memory,
+        "preview_window": width,
+        "preview_capacity": capacity,
         **{f"nn_{key}": value for key, value in bank.report.items()},
     }
-    size = x_bank + bank.state_size
+    size = x_hist + n_hist
     return ControllerSpec(
         "improved", improved_update, pvec, np.zeros(size), used, qvec,
         signals=lambda state: improved_signals(pvec, qvec, state),
+        preview=(x_pv, capacity),
     )
 
 
@@ -912,7 +1237,11 @@ def improved_signals(p: np.ndarray, q: np.ndarray, state: np.ndarray) -> dict[st
         ``sigma``, ``u_law`` (before the clip), ``d_hat`` (active unit), ``gate``,
         ``transition``, ``active`` (unit index), ``active_factors`` (g, c, t), ``switches``,
         ``scores`` (J of every unit), ``noise_std`` (σ̂), ``noise_floor`` (N̂ of the scores),
-        ``law`` (``"rate-limited"`` or ``"ideal"``: which surface acted), ``bumpless_offset``.
+        ``law`` (``"rate-limited"`` or ``"ideal"``: which surface acted), ``bumpless_offset``,
+        ``previewed`` (whether the law tracked a previewed setpoint), ``target`` and
+        ``target_rate`` (what the law drives ŷp and dŷp/dt to: r̄ and 0, or the smoothed plan
+        one dead time ahead), ``u_ff`` (the input the law acts around: r̄/k, or the model
+        inverse of the plan), ``plan_horizon`` (future samples the plan holds).
     """
     base, qb = int(q[Q_BANK]), int(q[Q_QBANK])
     nu = int(q[qb + QH_N])
@@ -938,4 +1267,9 @@ def improved_signals(p: np.ndarray, q: np.ndarray, state: np.ndarray) -> dict[st
         "noise_floor": float(state[X_NFLOOR]),
         "law": "rate-limited" if state[X_MODE] != 0.0 else "ideal",
         "bumpless_offset": float(state[X_BUMP]),
+        "previewed": bool(state[X_PREVIEWED]),
+        "target": float(state[X_TARGET]),
+        "target_rate": float(state[X_TARGET_RATE]),
+        "u_ff": float(state[X_WSTAR]),
+        "plan_horizon": int(state[X_PLAN_FILLED]),
     }
