@@ -20,7 +20,8 @@ pytestmark = pytest.mark.integration
 
 U_MIN, U_MAX = -15.0, 35.0
 SPAN = U_MAX - U_MIN
-BITS = {"pv_limit": 0x1, "pv_frozen": 0x2, "pv_spike": 0x4, "io_read": 0x8, "pv_nan": 0x200}
+BITS = {"pv_limit": 0x1, "pv_frozen": 0x2, "pv_spike": 0x4, "io_read": 0x8, "pv_nan": 0x200,
+        "cv_readback": 0x20}
 FAULTS = """
 [[fault]]
 kind = "nan"
@@ -43,6 +44,7 @@ duration = 0.5
 kind = "pump-stuck"
 start = 11.0
 duration = 1.0
+value = 30.0
 [[fault]]
 kind = "slow"
 start = 13.0
@@ -63,12 +65,14 @@ speed = 4.0
 [loop]
 frozen_samples = 5
 recover_samples = 5
+readback_samples = 3
 [io]
 timeout = 0.008
 """
-# fault: (bit it must raise, plant-time window, back in auto by); pump-stuck has no bit (DESIGN
-# §6 has none). A PV fault recovers after recover_samples (0.25 s); a link fault after the
-# reconnect (backoff ≤ 0.5 s wall = 2 s plant at speed 4) and recover_samples.
+# fault: (bit it must raise, plant-time window, back in auto by); pump-stuck is checked apart
+# (bit cv_readback from the pump's readback; the PV stays good, the mode auto). A PV fault
+# recovers after recover_samples (0.25 s); a link fault after the reconnect (backoff ≤ 0.5 s
+# wall = 2 s plant at speed 4) and recover_samples.
 EXPECT = {
     "nan": ("pv_nan", 3.0, 3.5, 4.0), "frozen": ("pv_frozen", 5.0, 6.0, 6.5),
     "spike": ("pv_spike", 7.0, 7.3, 7.8), "out-of-range": ("pv_limit", 9.0, 9.5, 10.0),
@@ -129,6 +133,12 @@ def test_fault_schedule_over_the_wire(tmp_path, procs, protocol):
         assert returned, f"{kind}: not back in auto by plant time {back} s"
     stuck = [r for r in samples if 11.0 <= r[1] - t0 <= 12.0]
     assert all(r[6] & 0x20F == 0 for r in stuck)  # the PV stays valid while the pump is stuck
+    assert all(r[5] == "auto" for r in stuck)
+    flagged = [r for r in samples if r[6] & BITS["cv_readback"]]
+    assert flagged, "pump stuck at 30: no cv_readback in the historian"
+    assert all(11.0 - SLACK <= r[1] - t0 <= 12.0 + SLACK for r in flagged), \
+        [round(r[1] - t0, 2) for r in flagged]
+    assert {"cv_readback"} <= {t for e in events if e[1] == "fault" for t in e[2].split(", ")}
     kinds = {e[1] for e in events}
     assert {"mode", "fault", "fault-cleared", "reconnect", "alarm", "watchdog"} <= kinds
     reconnect_after_link = [e for e in events if e[1] == "reconnect" and e[0] - t0 >= 20.5]
@@ -140,7 +150,7 @@ def test_fault_schedule_over_the_wire(tmp_path, procs, protocol):
     assert summary["samples"] == len(samples) == 480
     assert summary["reconnects"] >= 1
     assert summary["mode_changes"] >= 12
-    for bit in ("pv_nan", "pv_frozen", "pv_spike", "pv_limit", "io_read"):
+    for bit in ("pv_nan", "pv_frozen", "pv_spike", "pv_limit", "io_read", "cv_readback"):
         assert summary["status_samples"][bit] > 0
 
 

@@ -49,6 +49,8 @@ PV good again in substitute     output as the reaction; controller follows   ``m
 setpoint NaN/Inf (0x1000)       last valid setpoint kept                     (setpoint only)
 setpoint outside limits (0x1000) clamped to [sp_min, sp_max]                 (setpoint only)
 controller output not finite    applied output held (core policy), ``alarm``  ``auto`` → ok=False
+actuator does not follow        flagged and logged; the controller tracks    ``auto_readback``
+  its command (0x0020)          the readback (external reset feedback)       (auto only)
 write failed (0x0010)           flagged and logged; the PLC's watchdog acts  (none)
 cycle overrun (0x0800)          flagged and counted; no catch-up             (none)
 ==============================  ===========================================  ===================
@@ -59,6 +61,13 @@ PV validation (in this order, each a status bit): read failed → NaN/Inf → li
 ``frozen_output_move``; flagged until the PV changes). A sample with any of these bits is bad
 and never reaches ``update``: the controller is held. Setpoint: limits, then ramp
 (``sp_rate_max`` [units/s]; the working setpoint moves at most ``sp_rate_max``·T a sample).
+Actuator readback (when the tag map has one, e.g. a VFD's actual frequency): the readback read
+this period is what the last *written* command made of the pump; |readback − last written| >
+``readback_tolerance`` for ``readback_samples`` consecutive samples is ``cv_readback`` (a stuck
+pump, a VFD in local or fault), flagged until one sample agrees again. While it is flagged in
+auto the controller tracks the readback instead of its own command (external reset feedback, as
+a DCS's back-calculation input): no windup against a pump that does not move, and when the pump
+frees it takes over from where the pump really is. The PV stays good: the mode does not change.
 Bumpless: manual/inactive/substitute all call ``LoopStep.manual`` with a good PV, so the
 controller tracks the applied output (``track(ua, manual=True)``) and takes over from it; on
 auto → manual the manual value starts at the applied output. The one exception is a short fault
@@ -118,6 +127,11 @@ class LoopConfig:
     recover_samples : int
         Consecutive good (tracking) samples in substitute before the loop is automatic again,
         >= 1 (1, PID_Compact's behaviour: back to auto as soon as the error is gone).
+    readback_tolerance : float
+        |readback − command| above this is a mismatch [output units], > 0; inf: no check.
+        Allow for the readback's resolution and the VFD's own ramp over one period.
+    readback_samples : int
+        Consecutive mismatching samples that make ``cv_readback``, >= 1.
     resume_samples : int
         With reaction ``hold`` and ``recovery = "auto"``, a fault of at most this many bad
         samples *pauses* the controller: it is not called during the fault nor the recovery,
@@ -145,6 +159,8 @@ class LoopConfig:
     recovery: str = "auto"
     recover_samples: int = 1
     resume_samples: int = 5
+    readback_tolerance: float = math.inf
+    readback_samples: int = 5
     initial_mode: str = "auto"
 
     def __post_init__(self) -> None:
@@ -157,7 +173,7 @@ class LoopConfig:
             a, b = getattr(self, lo), getattr(self, hi)
             if not (isinstance(a, int | float) and isinstance(b, int | float)) or not a < b:
                 raise ConfigError(f"{lo} ({a!r}) must be less than {hi} ({b!r})")
-        for name in ("pv_rate_max", "sp_rate_max"):
+        for name in ("pv_rate_max", "sp_rate_max", "readback_tolerance"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and v > 0):
                 raise ConfigError(f"{name} must be > 0 (inf: no limit), got {v!r}")
@@ -177,10 +193,10 @@ class LoopConfig:
                 or self.resume_samples < 0:
             raise ConfigError(f"resume_samples must be an integer >= 0, got "
                               f"{self.resume_samples!r}")
-        if isinstance(self.recover_samples, bool) or not isinstance(self.recover_samples, int) \
-                or self.recover_samples < 1:
-            raise ConfigError(f"recover_samples must be an integer >= 1, got "
-                              f"{self.recover_samples!r}")
+        for name in ("recover_samples", "readback_samples"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"{name} must be an integer >= 1, got {v!r}")
         for name, options in (("fault_reaction", FAULT_REACTIONS), ("recovery", RECOVERY),
                               ("initial_mode", REQUESTABLE_MODES)):
             if getattr(self, name) not in options:
@@ -193,11 +209,13 @@ class Reading:
     """The PV as the I/O delivered it this period.
 
     ``ok`` False: the read failed or timed out (``value`` is then None); ``error`` says why.
+    ``readback``: the actuator's readback read with it (None: the plant serves none).
     """
 
     value: float | None
     ok: bool = True
     error: str = ""
+    readback: float | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -282,6 +300,8 @@ class LoopBlock:
         self._u_sub = 0.0
         self._acked = False
         self.bad_outputs = 0
+        self._cv_written: float | None = None
+        self._rb_count = 0
 
     # -- setpoint ---------------------------------------------------------------------------
     def _setpoint(self, profile: float, status: int) -> tuple[float, int]:
@@ -340,6 +360,18 @@ class LoopBlock:
         if status & PV_BAD:
             return None, status
         return pv, status
+
+    def _readback(self, reading: Reading, status: int) -> tuple[bool, int]:
+        """(the actuator does not follow, status): the readback against the last write."""
+        rb, cmd = reading.readback, self._cv_written
+        if not (reading.ok and _finite(rb) and cmd is not None):
+            return False, status  # nothing to compare this period (the count is kept)
+        if abs(rb - cmd) > self.config.readback_tolerance:  # type: ignore[operator]
+            self._rb_count += 1
+        else:
+            self._rb_count = 0
+        stuck = self._rb_count >= self.config.readback_samples
+        return stuck, status | Status.CV_READBACK if stuck else status
 
     # -- operator commands ------------------------------------------------------------------
     def _commands(self, cmd: Commands, events: list[Event]) -> None:
@@ -419,6 +451,7 @@ class LoopBlock:
         self._commands(commands, events)
         sp, status = self._setpoint(setpoint, status)
         pv, status = self._validate(reading, status)
+        stuck, status = self._readback(reading, status)
         bad = pv is None
         step = self.loop_step
         # mode transitions driven by the PV
@@ -440,7 +473,9 @@ class LoopBlock:
         # the sample step (one LoopStep call in every case)
         out: StepOutput
         u_out = 0.0
-        if self.mode == "auto":
+        if self.mode == "auto" and stuck:
+            out = step.auto_readback(pv, sp, float(reading.readback))  # type: ignore[attr-defined, arg-type]
+        elif self.mode == "auto":
             out = step.auto(pv, sp)  # type: ignore[attr-defined]
             if not out.ok:
                 self.bad_outputs += 1
@@ -468,6 +503,8 @@ class LoopBlock:
         """Complete the period with the write's outcome: status bit, fault/cleared events."""
         if not write_ok:
             out.status |= Status.IO_WRITE
+        else:
+            self._cv_written = out.cv_applied
         new = out.status & ~self._status_prev
         gone = self._status_prev & ~out.status
         quiet = int(Status.OVERRUN)  # counted, not an event each time

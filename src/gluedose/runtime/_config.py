@@ -18,12 +18,15 @@ A CONFIG is recognised by its ``[runtime]`` table (a scenario file has none)::
     [loop]                           # LoopConfig: pv_min, pv_max, pv_rate_max, frozen_samples,
                                      # frozen_tolerance, frozen_output_move, sp_min, sp_max,
                                      # sp_rate_max, u_safe, u_substitute, fault_reaction,
-                                     # recovery, recover_samples, initial_mode, name
+                                     # recovery, recover_samples, resume_samples,
+                                     # readback_tolerance, readback_samples, initial_mode, name
     [io]                             # timeout, connect_timeout, backoff_min, backoff_max,
                                      # drop_after
     [opcua.pv]   node = "ns=3;s=\\"DB_Glue\\".\\"Flow\\"", type = "Double", scale = 1, offset = 0
     [opcua.cv]   node = "...", type = "Float"
-    [opcua.y_true] / [opcua.watchdog]  optional diagnostics (the twin serves both)
+    [opcua.readback]                 optional: the pump's actual value (a VFD's frequency),
+                                     checked against the command (status cv_readback)
+    [opcua.y_true] / [opcua.watchdog]  optional diagnostics (the twin serves all three)
     [modbus]     device_id = 1
     [modbus.pv]  address = 0, table = "holding", encoding = "float32", word_order = "big",
                  scale = 1, offset = 0
@@ -76,7 +79,7 @@ _LOOP_KEYS = {f.name for f in fields(LoopConfig)} - {"period"}
 _IO_KEYS = {"timeout", "connect_timeout", "backoff_min", "backoff_max", "drop_after"}
 _OPCUA_TAG_KEYS = {"node", "type", "scale", "offset"}
 _MODBUS_TAG_KEYS = {"address", "table", "encoding", "word_order", "scale", "offset"}
-_SIGNALS: tuple[str, ...] = ("pv", "cv", "y_true", "watchdog")
+_SIGNALS: tuple[str, ...] = ("pv", "cv", "y_true", "watchdog", "readback")
 
 
 @dataclass(frozen=True, slots=True)
@@ -173,32 +176,36 @@ def _tags(top: TableReader) -> tuple[OpcuaTags, ModbusTags]:
     if not top.has("opcua"):
         ua_tags = OpcuaTags(OpcuaTag(TWIN_OPCUA_TAGS["pv"]), OpcuaTag(TWIN_OPCUA_TAGS["cv"]),
                             y_true=OpcuaTag(TWIN_OPCUA_TAGS["y_true"]),
-                            watchdog=OpcuaTag(TWIN_OPCUA_TAGS["watchdog"], "Boolean"))
+                            watchdog=OpcuaTag(TWIN_OPCUA_TAGS["watchdog"], "Boolean"),
+                            readback=OpcuaTag(TWIN_OPCUA_TAGS["pump"]))
     else:
         t = top.table("opcua")
         t.required("pv", "cv")
-        y_true, watchdog = _sub(t, "y_true"), _sub(t, "watchdog")
+        y_true, watchdog, rb = _sub(t, "y_true"), _sub(t, "watchdog"), _sub(t, "readback")
         ua_tags = OpcuaTags(_opcua_tag(t.table("pv"), "Double"),
                             _opcua_tag(t.table("cv"), "Double"),
                             None if y_true is None else _opcua_tag(y_true, "Double"),
-                            None if watchdog is None else _opcua_tag(watchdog, "Boolean"))
+                            None if watchdog is None else _opcua_tag(watchdog, "Boolean"),
+                            None if rb is None else _opcua_tag(rb, "Double"))
         t.done(_SIGNALS)
     if not top.has("modbus"):
         mb_tags = ModbusTags(ModbusTag(TWIN_MODBUS_TAGS["pv"]), ModbusTag(TWIN_MODBUS_TAGS["cv"]),
                              device_id=1, y_true=ModbusTag(TWIN_MODBUS_TAGS["y_true"]),
-                             watchdog=ModbusTag(TWIN_MODBUS_TAGS["watchdog"], encoding="uint16"))
+                             watchdog=ModbusTag(TWIN_MODBUS_TAGS["watchdog"], encoding="uint16"),
+                             readback=ModbusTag(TWIN_MODBUS_TAGS["pump"]))
     else:
         t = top.table("modbus")
         t.required("pv", "cv")
         dev = t.integer("device_id", 1)
         if not 0 <= dev <= 247:
             raise ConfigError(f"{t.name('device_id')} must be in 0..247, got {dev!r}")
-        y_true, watchdog = _sub(t, "y_true"), _sub(t, "watchdog")
+        y_true, watchdog, rb = _sub(t, "y_true"), _sub(t, "watchdog"), _sub(t, "readback")
         mb_tags = ModbusTags(
             _modbus_tag(t.table("pv"), "pv", "float32"),
             _modbus_tag(t.table("cv"), "cv", "float32"), dev,
             None if y_true is None else _modbus_tag(y_true, "y_true", "float32"),
-            None if watchdog is None else _modbus_tag(watchdog, "watchdog", "uint16"))
+            None if watchdog is None else _modbus_tag(watchdog, "watchdog", "uint16"),
+            None if rb is None else _modbus_tag(rb, "readback", "float32"))
         t.done((*_SIGNALS, "device_id"))
     return ua_tags, mb_tags
 
@@ -216,6 +223,9 @@ def derived_loop_defaults(sc: Scenario, period: float) -> dict[str, Any]:
     * ``u_safe``: 0 (the operating point), clipped into the pump's limits.
     * ``recover_samples``: 1 (PID_Compact returns to automatic as soon as the error is gone; a
       lone lost read costs one held and one tracking sample).
+    * ``readback_tolerance``: 2 % of the pump's span plus one period of its rate limit (a VFD
+      ramping as fast as the actuator allows lags its command by that much), and
+      ``readback_samples``: one second of samples; no check for an unbounded pump.
     """
     from scipy.signal import step
 
@@ -243,6 +253,10 @@ def derived_loop_defaults(sc: Scenario, period: float) -> dict[str, Any]:
     out["frozen_samples"] = math.ceil((2.0 * model.dead_time + 1.0) / period)
     out["u_safe"] = min(max(0.0, a.u_min), a.u_max)
     out["recover_samples"] = 1
+    if math.isfinite(a.u_min) and math.isfinite(a.u_max):
+        ramp = a.rate_max * period if a.rate_max is not None else 0.0
+        out["readback_tolerance"] = 0.02 * (a.u_max - a.u_min) + ramp
+    out["readback_samples"] = max(1, math.ceil(1.0 / period))
     return out
 
 
@@ -252,7 +266,7 @@ def _loop_config(sc: Scenario, period: float, top: TableReader) -> LoopConfig:
     for key in sorted(_LOOP_KEYS):
         if not t.has(key):
             continue
-        if key in ("frozen_samples", "recover_samples"):
+        if key in ("frozen_samples", "recover_samples", "resume_samples", "readback_samples"):
             values[key] = t.integer(key, 0)
         elif key in ("fault_reaction", "recovery", "initial_mode", "name"):
             values[key] = t.string(key)

@@ -52,11 +52,12 @@ class PlantIOError(Exception):
 
 @dataclass(frozen=True, slots=True)
 class PlantSample:
-    """One read: the PV and, when the plant serves them, diagnostics."""
+    """One read: the PV and, when the plant serves them, the actuator readback and diagnostics."""
 
     pv: float
     y_true: float | None = None
     watchdog: bool | None = None
+    readback: float | None = None
 
 
 class PlantIO(Protocol):
@@ -90,7 +91,8 @@ class DirectTwinIO:
 
     async def read(self) -> PlantSample:
         """The twin's flowmeter and true output now."""
-        return PlantSample(self.twin.measure(), self.twin.true_output(), self.twin.tripped)
+        return PlantSample(self.twin.measure(), self.twin.true_output(), self.twin.tripped,
+                           self.twin.pump)
 
     async def write(self, cv: float) -> None:
         """A pump command now."""
@@ -139,7 +141,8 @@ class OpcuaIO:
         try:
             self._read_tags = [(name, tag) for name, tag in
                                (("pv", self.tags.pv), ("y_true", self.tags.y_true),
-                                ("watchdog", self.tags.watchdog)) if tag is not None]
+                                ("watchdog", self.tags.watchdog),
+                                ("readback", self.tags.readback)) if tag is not None]
             self._read_nodes = [client.get_node(tag.node) for _, tag in self._read_tags]
             self._cv_node = client.get_node(self.tags.cv.node)
         except (ValueError, ua.UaError) as exc:
@@ -193,7 +196,8 @@ class OpcuaIO:
                 values[name] = to_engineering(float(v), tag.scale, tag.offset)
             elif name == "pv":
                 raise PlantIOError(f"read {tag.node}: not a number: {v!r}")
-        return PlantSample(values["pv"], values.get("y_true"), values.get("watchdog"))
+        return PlantSample(values["pv"], values.get("y_true"), values.get("watchdog"),
+                           values.get("readback"))
 
     async def write(self, cv: float) -> None:
         """One Write service call of the output."""
@@ -235,7 +239,8 @@ class ModbusIO:
         self.description = f"Modbus TCP {host}:{port} device {tags.device_id}"
         self._client: Any = None
         # one request for PV and the diagnostics when they share a table and are close
-        reads = [t for t in (tags.pv, tags.y_true, tags.watchdog) if t is not None]
+        reads = [t for t in (tags.pv, tags.y_true, tags.watchdog, tags.readback)
+                 if t is not None]
         lo = min(t.address for t in reads)
         hi = max(t.address + t.count for t in reads)
         self._block = (lo, hi - lo) if (all(t.table == tags.pv.table for t in reads)
@@ -263,7 +268,7 @@ class ModbusIO:
 
         t = self.tags
         for name, tag in (("pv", t.pv), ("cv", t.cv), ("y_true", t.y_true),
-                          ("watchdog", t.watchdog)):
+                          ("watchdog", t.watchdog), ("readback", t.readback)):
             if tag is None:
                 continue
             fn = client.read_input_registers if tag.table == "input" else \
@@ -320,7 +325,8 @@ class ModbusIO:
         pv = await value(tags.pv, blk)
         y_true = None if tags.y_true is None else await value(tags.y_true, blk)
         wd = None if tags.watchdog is None else bool(await value(tags.watchdog, blk))
-        return PlantSample(pv, y_true, wd)
+        rb = None if tags.readback is None else await value(tags.readback, blk)
+        return PlantSample(pv, y_true, wd, rb)
 
     async def write(self, cv: float) -> None:
         """Write the output registers (function 16)."""
@@ -456,7 +462,7 @@ class Link:
             self._failed(str(exc), exc.lost)
             return Reading(None, False, str(exc)), None
         self._failures = 0
-        return Reading(s.pv, True), s
+        return Reading(s.pv, True, readback=s.readback), s
 
     async def write(self, cv: float, timeout: float | None = None) -> bool:
         """Write, bounded by ``timeout`` (default: the link's); False when it failed."""

@@ -19,6 +19,7 @@ class Status(IntFlag):
     PV_SPIKE = 0x0004  #: PV changed faster than ``pv_rate_max``
     IO_READ = 0x0008  #: the read failed or timed out (link lost, slow server)
     IO_WRITE = 0x0010  #: the write failed or timed out
+    CV_READBACK = 0x0020  #: the actuator does not follow its command (pump stuck)
     PV_NAN = 0x0200  #: PV NaN or Inf
     OVERRUN = 0x0800  #: the cycle started later than its deadline + one period
     SP_INVALID = 0x1000  #: setpoint NaN/Inf or outside [sp_min, sp_max]
@@ -31,6 +32,7 @@ BIT_NAMES: dict[Status, str] = {
     Status.PV_SPIKE: "pv_spike",
     Status.IO_READ: "io_read",
     Status.IO_WRITE: "io_write",
+    Status.CV_READBACK: "cv_readback",
     Status.PV_NAN: "pv_nan",
     Status.OVERRUN: "overrun",
     Status.SP_INVALID: "sp_invalid",

@@ -35,12 +35,18 @@ class OpcuaTag:
 
 @dataclass(frozen=True, slots=True)
 class OpcuaTags:
-    """The OPC UA tag map of one loop (``y_true``, ``watchdog``: optional diagnostics)."""
+    """The OPC UA tag map of one loop.
+
+    ``readback`` (optional): what the actuator really does (a VFD's actual frequency); it is
+    checked against the command (status ``cv_readback``). ``y_true``, ``watchdog``: optional
+    diagnostics.
+    """
 
     pv: OpcuaTag
     cv: OpcuaTag
     y_true: OpcuaTag | None = None
     watchdog: OpcuaTag | None = None
+    readback: OpcuaTag | None = None
 
 
 @dataclass(frozen=True, slots=True)
@@ -62,13 +68,14 @@ class ModbusTag:
 
 @dataclass(frozen=True, slots=True)
 class ModbusTags:
-    """The Modbus tag map of one loop."""
+    """The Modbus tag map of one loop (optional tags as :class:`OpcuaTags`)."""
 
     pv: ModbusTag
     cv: ModbusTag
     device_id: int = 1
     y_true: ModbusTag | None = None
     watchdog: ModbusTag | None = None
+    readback: ModbusTag | None = None
 
 
 def to_engineering(raw: float, scale: float, offset: float) -> float:

@@ -138,6 +138,19 @@ class LoopStep:
         self.u_applied = ua
         return StepOutput(u, ua, ok)
 
+    def auto_readback(self, y: float, r: float, readback: float) -> StepOutput:
+        """Automatic sample whose actuator does not follow its command (a stuck pump).
+
+        As :meth:`auto`, but the controller tracks ``readback`` — what the actuator really
+        does — instead of the command (external reset feedback: the integrator follows the
+        pump instead of winding up against it). The command still goes through the limits.
+        """
+        u = self._update(y, r)
+        ua, ok = output_step(u, self.u_applied, self._lo, self._hi, self._du)
+        self._track(min(max(readback, self._lo), self._hi), not ok)
+        self.u_applied = ua
+        return StepOutput(u, ua, ok)
+
     def manual(self, y: float, r: float, u_out: float) -> StepOutput:
         """A sample whose output is not the controller's: it still sees y and r, then tracks.
 
