@@ -132,3 +132,25 @@ def test_pid_simc_tracking_time_is_the_geometric_mean_even_for_a_short_derivativ
     assert used["tt"] == pytest.approx(np.sqrt(0.224 * 0.22), rel=1e-12)
     used = make_controller("pid-simc", {"tau_d": 0.0}, ctx).parameters
     assert used["tt"] == pytest.approx(0.224, rel=1e-12)
+
+
+def test_default_tau_c_for_short_time_scales_and_no_time_scale_at_all():
+    # under a second: τc = θ for an integrator with a 0.5 s delay (Kc = 1/(k'·2θ), τI = 8θ),
+    # τc = τ for a delay-free 0.5 s lag (Kc = τ/(k·τc) = 1, τI = min(τ, 4τc))
+    pi = simc_pi(lags(gain=2.0, dead_time=0.5, integrators=1))
+    assert (pi.tau_c, pi.kc, pi.tau_i) == pytest.approx((0.5, 0.5, 4.0), rel=1e-12)
+    pi = simc_pi(lags(0.5))
+    assert (pi.tau_c, pi.kc, pi.tau_i) == pytest.approx((0.5, 1.0, 0.5), rel=1e-12)
+    # a pure integrator without delay has no time scale: refused in one line, never 1/0
+    with pytest.raises(ConfigError, match="no time scale"):
+        simc_pi(lags(integrators=1))
+    with pytest.raises(ConfigError, match="effective delay > 0"):
+        simc_pi(lags(5.0), tau_c=0.0)
+
+
+def test_the_reduced_model_is_reported_as_it_was_used():
+    pi, pid = simc_pi(FOURTH), simc_pid(FOURTH)
+    assert (pi.process, pi.tau2, pi.tau_d) == ("foptd", 0.0, 0.0)
+    assert (pid.process, pid.tau2) == ("soptd", pytest.approx(0.22, rel=1e-12))
+    dbl = simc_pid(lags(gain=0.5, dead_time=2.0, integrators=2))
+    assert (dbl.process, dbl.tau2, dbl.tau1) == ("double-integrating", 0.0, np.inf)
