@@ -68,3 +68,17 @@ def test_short_tracking_time_still_back_calculates():
     late = (r.t > 150) & (r.t < 199)
     assert r.u_applied[late].min() == 35.0
     assert (r.u - r.u_applied)[late].max() < 10.0
+
+
+def test_smith_layout_blocks_tile_the_vectors():
+    # the kernel runs without bounds checks: a block that ends early would still read the right
+    # memory by accident, so the layout itself is checked: p = header | G0 | G, x = … | G0 | G
+    from gluedose.controllers import DesignContext
+    from gluedose.simulation import load_scenario
+
+    sc = load_scenario("plant-scale")
+    ctx = DesignContext(model=sc.simulated_model, dt=sc.run.dt, u_min=-15.0, u_max=35.0)
+    spec = make_controller("smith-pi", {}, ctx).spec
+    p0, pd, pend, x0, xd, xend = (int(v) for v in spec.offsets)
+    assert 0 < p0 < pd < pend == spec.params.size
+    assert 0 < x0 < xd < xend == spec.initial_state.size
