@@ -108,3 +108,18 @@ def leaf_kernel(func: F) -> F:
     Measured on paper-compound: 414 → ≈ 260 ns per update.
     """
     return cast(F, numba.njit(cache=True, nogil=True, inline="always")(func))
+
+
+def entry_point(kernel_fn: Callable[..., Any], *example: Any) -> Callable[..., Any]:
+    """The compiled entry point of ``kernel_fn`` for the types of ``example``.
+
+    Calling it skips the dispatcher's type resolution (≈ 0.12 µs of a 0.5 µs scalar update: the
+    runtime's hot loop); the shell converts its arguments to exactly those types first. The
+    dispatcher itself where there is nothing compiled to bind (``NUMBA_DISABLE_JIT=1``).
+    """
+    compile_fn = getattr(kernel_fn, "compile", None)
+    if compile_fn is None:
+        return kernel_fn
+    typeof: Callable[[Any], Any] = numba.typeof
+    entry: Callable[..., Any] = compile_fn(tuple(typeof(a) for a in example))
+    return entry

@@ -56,7 +56,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from gluedose._kernel import leaf_kernel
+from gluedose._kernel import entry_point, leaf_kernel
 from gluedose._validation import finite_signal
 
 X_U_APPLIED = 0  # state slot: applied input of the previous sample
@@ -184,8 +184,8 @@ class KernelController:
         self._q = np.ascontiguousarray(spec.offsets, dtype=np.int64)
         self._x0 = np.ascontiguousarray(spec.initial_state, dtype=np.float64).copy()
         self._x = self._x0.copy()
-        self._update = _entry_point(spec.update, self._p, self._q, self._x, 0.0, 0.0)
-        self._track = _entry_point(track_applied, self._x, 0.0, False)
+        self._update = entry_point(spec.update, self._p, self._q, self._x, 0.0, 0.0)
+        self._track = entry_point(track_applied, self._x, 0.0, False)
 
     def reset(self) -> None:
         """Restore every state variable to its initial value."""
@@ -215,7 +215,14 @@ class KernelController:
             True when that input was not the controller's output (manual, inactive, a fault
             reaction): the controller then initialises itself for a bumpless return to auto.
         """
-        self._track(self._x, finite_signal("u_applied", u_applied), bool(manual))
+        try:  # fast path, as update's
+            u = float(u_applied)
+            ok = isfinite(u)
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
+            u = finite_signal("u_applied", u_applied)
+        self._track(self._x, u, manual is True or bool(manual))
 
     def signals(self) -> dict[str, Any]:
         """Named internal signals of the current state (after the last update)."""
@@ -261,23 +268,6 @@ class KernelController:
     def __repr__(self) -> str:
         body = ", ".join(f"{k}={v!r}" for k, v in self.spec.parameters.items())
         return f"{type(self).__name__}(kind={self.kind!r}, {body})"
-
-
-def _entry_point(kernel_fn: Callable[..., Any], *example: Any) -> Callable[..., Any]:
-    """The compiled entry point of ``kernel_fn`` for the types of ``example``.
-
-    Calling it skips the dispatcher's type resolution (≈ 0.12 µs of a 0.5 µs scalar update: the
-    runtime's hot loop); the shell converts its arguments to exactly those types first. The
-    dispatcher itself where there is nothing compiled to bind (``NUMBA_DISABLE_JIT=1``).
-    """
-    compile_fn = getattr(kernel_fn, "compile", None)
-    if compile_fn is None:
-        return kernel_fn
-    import numba
-
-    typeof: Callable[[Any], Any] = numba.typeof
-    entry: Callable[..., Any] = compile_fn(tuple(typeof(a) for a in example))
-    return entry
 
 
 def accepts_preview(controller: Any) -> bool:

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from gluedose._kernel import entry_point
 from gluedose.controllers import (
     Controller,
     ControllerSpec,
@@ -190,6 +191,9 @@ def simulate(
     actuator = Actuator.from_scenario(sc)
     u_min, u_max = actuator.u_min, actuator.u_max
     step = LoopStep(ctrl, actuator).auto
+    # the plant kernels' compiled entry points: no dispatcher type resolution per sample
+    advance = entry_point(plant_advance, pp, px, 0.0)
+    output = entry_point(plant_output, pp, px)
     y_bound = sig.y_bound
     r, d, noise = sig.r, sig.d, sig.noise
     y = plant_output(pp, px)
@@ -207,8 +211,8 @@ def simulate(
             probe(k, ctrl, px)
         u_log[k] = u
         ua_log[k] = ua
-        plant_advance(pp, px, ua + d[k])
-        y = plant_output(pp, px)
+        advance(pp, px, ua + d[k])
+        y = output(pp, px)
         if not (math.isfinite(y) and abs(y) <= y_bound):
             stop, diverged_at = k + 1, float(sig.t[k])
             break

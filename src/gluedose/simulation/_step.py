@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, NamedTuple
 
-from gluedose._kernel import leaf_kernel
+from gluedose._kernel import entry_point, leaf_kernel
 from gluedose._validation import finite_param, positive_param
 from gluedose.controllers import Controller
 from gluedose.errors import ConfigError
@@ -101,6 +101,9 @@ class StepOutput(NamedTuple):
     ok: bool
 
 
+_new_output = tuple.__new__  # a StepOutput without NamedTuple's keyword handling (≈ 0.2 µs)
+
+
 class LoopStep:
     """The sample step (module docstring) around one controller and one actuator.
 
@@ -114,7 +117,8 @@ class LoopStep:
         Input applied before the first sample (the pump's operating point, 0 in a simulation).
     """
 
-    __slots__ = ("_du", "_hi", "_lo", "_track", "_update", "actuator", "controller", "u_applied")
+    __slots__ = ("_du", "_hi", "_lo", "_out", "_track", "_update", "actuator", "controller",
+                 "u_applied")
 
     def __init__(self, controller: Controller, actuator: Actuator, u_applied: float = 0.0) -> None:
         self.controller = controller
@@ -123,6 +127,8 @@ class LoopStep:
         self._update = controller.update
         self._track = controller.track
         self._lo, self._hi, self._du = actuator.u_min, actuator.u_max, actuator.du_max
+        # the compiled entry point: no dispatcher type resolution in the per-sample call
+        self._out = entry_point(output_step, 0.0, 0.0, 0.0, 0.0, 0.0)
 
     def auto(self, y: float, r: float, preview: Any = None) -> StepOutput:
         """Automatic sample: the controller's output, through the policy and the actuator.
@@ -133,10 +139,10 @@ class LoopStep:
         if preview is not None:
             self.controller.preview(preview)  # type: ignore[attr-defined]
         u = self._update(y, r)
-        ua, ok = output_step(u, self.u_applied, self._lo, self._hi, self._du)
+        ua, ok = self._out(u, self.u_applied, self._lo, self._hi, self._du)
         self._track(ua, not ok)
         self.u_applied = ua
-        return StepOutput(u, ua, ok)
+        return _new_output(StepOutput, (u, ua, ok))
 
     def auto_readback(self, y: float, r: float, readback: float) -> StepOutput:
         """Automatic sample whose actuator does not follow its command (a stuck pump).
@@ -146,10 +152,10 @@ class LoopStep:
         pump instead of winding up against it). The command still goes through the limits.
         """
         u = self._update(y, r)
-        ua, ok = output_step(u, self.u_applied, self._lo, self._hi, self._du)
+        ua, ok = self._out(u, self.u_applied, self._lo, self._hi, self._du)
         self._track(min(max(readback, self._lo), self._hi), not ok)
         self.u_applied = ua
-        return StepOutput(u, ua, ok)
+        return _new_output(StepOutput, (u, ua, ok))
 
     def manual(self, y: float, r: float, u_out: float) -> StepOutput:
         """A sample whose output is not the controller's: it still sees y and r, then tracks.
@@ -161,10 +167,10 @@ class LoopStep:
         ua = self.actuator.limit(u_out, self.u_applied)
         self._track(ua, True)
         self.u_applied = ua
-        return StepOutput(u, ua, True)
+        return _new_output(StepOutput, (u, ua, True))
 
     def hold(self, u_out: float) -> StepOutput:
         """A sample without a usable measurement: the controller is not called at all."""
         ua = self.actuator.limit(u_out, self.u_applied)
         self.u_applied = ua
-        return StepOutput(math.nan, ua, False)
+        return _new_output(StepOutput, (math.nan, ua, False))
