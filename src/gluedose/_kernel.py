@@ -28,7 +28,11 @@ Set ``NUMBA_DISABLE_JIT=1`` to run every kernel as plain Python (for debugging o
 from __future__ import annotations
 
 import hashlib
+import importlib.util
 import os
+import sys
+import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar, cast
@@ -123,3 +127,40 @@ def entry_point(kernel_fn: Callable[..., Any], *example: Any) -> Callable[..., A
     typeof: Callable[[Any], Any] = numba.typeof
     entry: Callable[..., Any] = compile_fn(tuple(typeof(a) for a in example))
     return entry
+
+
+def generated_module(prefix: str, text: str) -> Any:
+    """Import the generated source ``text`` as a module file in the cache folder.
+
+    numba caches a compiled function next to the file it comes from, so generated kernels
+    (the per-kind batch loops) are written as real files under
+    ``CACHE_DIR/generated`` — named by a hash of their text, written atomically (concurrent
+    processes write the same text) — and imported from there.
+    """
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    name = f"{prefix}_{digest}"
+    with _GENERATED_LOCK:  # batch threads ask for the same loop at once: import it once
+        if name in sys.modules:
+            return sys.modules[name]
+        folder = CACHE_DIR / "generated"
+        path = folder / f"{name}.py"
+        if not path.is_file() or path.read_text() != text:
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+            with os.fdopen(fd, "w") as fh:
+                fh.write(text)
+            os.replace(tmp, path)
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:  # pragma: no cover - a file just written
+            raise ImportError(f"cannot load the generated module {path}")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
+        return module
+
+
+_GENERATED_LOCK = threading.Lock()

@@ -1,7 +1,7 @@
 """Controllers: the protocol, the kind registry, the industrial baselines and the paper's laws.
 
 Layout: ``_protocol.py`` (protocol, kernel shell), ``_registry.py`` (the one registration point),
-``dispatch.py`` (the batch engine's entry point, generated from the registry), the equation
+``dispatch.py`` (batch ids of the registered kernels: one compiled loop per kernel), the equation
 kernels the kinds compose (``_td.py``, ``_eso.py``, ``_nnso.py``, ``_smc_law.py``, ``_simc.py``,
 ``_improved_bank.py``, ``_improved_surface.py``) and :mod:`gluedose.controllers.kinds`, one module
 per kind.

@@ -2,8 +2,8 @@
 
 A kind is one module in :mod:`gluedose.controllers.kinds` whose builder carries the
 :func:`register_kind` decorator; the module is found and imported by :func:`controller_kinds`
-(no list to edit), and the batch engine's dispatch is generated from the registered update
-kernels (:mod:`gluedose.controllers.dispatch`). A builder takes the ``[controller]`` parameters
+(no list to edit), and the batch engine compiles its loop once per registered update kernel
+(:mod:`gluedose.controllers.dispatch`). A builder takes the ``[controller]`` parameters
 of a scenario (everything except ``kind`` and ``model``) and a :class:`DesignContext`, checks the
 keys, resolves defaults from the model and returns a
 :class:`~gluedose.controllers._protocol.ControllerSpec` (a kernel kind) or, for a kind registered
@@ -120,8 +120,8 @@ def register_kind(
     summary : str
         One line for listings.
     update : compiled kernel, optional
-        The kind's update kernel ``update(p, q, x, y, r)``: the batch engine's dispatch is
-        generated from these.
+        The kind's update kernel ``update(p, q, x, y, r)``: the batch engine compiles its loop
+        once per registered kernel.
     scalar_only : str, optional
         For a kind without a compiled kernel: why (the batch engine then runs it in the scalar
         engine and says so). Exactly one of ``update`` and ``scalar_only`` must be given.

@@ -3,8 +3,8 @@
 To add a kind, write one module here: a compiled update kernel ``update(p, q, x, y, r) -> u``
 and a builder decorated with ``@register_kind("name", "summary", update=kernel)`` (see
 :mod:`gluedose.controllers._registry`). :func:`load_kinds` imports every module of this package,
-so the kind is then known to the CLI, scenario files, both engines (the batch dispatch is
-generated from the registry) and the contract tests, which run over every registered kind.
+so the kind is then known to the CLI, scenario files, both engines (the batch loop is
+compiled per registered kernel) and the contract tests, which run over every registered kind.
 """
 
 from __future__ import annotations
