@@ -129,3 +129,29 @@ def test_derived_defaults_and_tag_tables(tmp_path):
                    '[opcua.readback]\nnode = "ns=2;s=C"\nunit = "Hz"\n')
     with pytest.raises(ConfigError, match=r"readback.*unit"):
         build_settings(str(cfg))
+
+
+def test_a_bad_controller_output_while_the_pump_is_stuck_is_still_held_with_an_alarm():
+    class NaNAfter:
+        kind, parameters = "nan-after", {}
+
+        def __init__(self):
+            self.n = 0
+
+        def update(self, y, r):
+            self.n += 1
+            return 1.0 if self.n < 8 else math.nan
+
+        def track(self, u, manual=False):
+            pass
+
+        def reset(self):
+            pass
+
+    b = LoopBlock(LoopConfig(period=T, readback_tolerance=0.5, readback_samples=2),
+                  LoopStep(NaNAfter(), Actuator(U_MIN, U_MAX, None, T), 0.0))
+    rows = [b.finish(b.step(Reading(0.0, True, readback=-5.0), 1.0), True) for _ in range(10)]
+    assert rows[7].status & Status.CV_READBACK
+    assert rows[7].cv_applied == rows[6].cv_applied == 1.0  # held, never NaN
+    assert any(e.kind == "alarm" and "not usable" in e.text for e in rows[7].events)
+    assert b.bad_outputs == 3

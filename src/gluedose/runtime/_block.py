@@ -473,10 +473,11 @@ class LoopBlock:
         # the sample step (one LoopStep call in every case)
         out: StepOutput
         u_out = 0.0
-        if self.mode == "auto" and stuck:
-            out = step.auto_readback(pv, sp, float(reading.readback))  # type: ignore[attr-defined, arg-type]
-        elif self.mode == "auto":
-            out = step.auto(pv, sp)  # type: ignore[attr-defined]
+        if self.mode == "auto":
+            if stuck:  # the controller tracks what the pump really does (module docstring)
+                out = step.auto_readback(pv, sp, reading.readback)  # type: ignore[attr-defined]
+            else:
+                out = step.auto(pv, sp)  # type: ignore[attr-defined]
             if not out.ok:
                 self.bad_outputs += 1
                 events.append(Event("alarm", f"controller output {out.u!r} not usable: "
