@@ -50,11 +50,18 @@ def plant_advance(p: np.ndarray, x: np.ndarray, v: float) -> None:
     n = int(p[P_N])
     d = int(p[P_D])
     nbuf = int(p[P_NBUF])
-    head = int(x[n])
-    head = (head + 1) % nbuf
+    head = int(x[n]) + 1
+    if head == nbuf:  # ring indices by comparison: an integer modulo costs more than the rest
+        head = 0
     x[n + 1 + head] = v  # v_k
-    va = x[n + 1 + (head - d) % nbuf]  # v_{k-D}
-    vb = x[n + 1 + (head - d - 1) % nbuf]  # v_{k-D-1}
+    ia = head - d  # v_{k-D}; 0 <= d < nbuf - 1
+    if ia < 0:
+        ia += nbuf
+    ib = ia - 1  # v_{k-D-1}
+    if ib < 0:
+        ib += nbuf
+    va = x[n + 1 + ia]
+    vb = x[n + 1 + ib]
     x[n] = head
     phi0 = P_HEADER
     g0 = phi0 + n * n
