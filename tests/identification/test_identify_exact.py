@@ -8,26 +8,16 @@ optimum is the true parameter vector and must be found to the solver's precision
 
 import numpy as np
 import pytest
+from identify_cases import CASES, known_plant
 
 from gluedose.identification import MODEL_CLASSES, identify
-
-# (class, gain, φ + dead time); dead times not a multiple of dt = 0.1
-CASES = [
-    ("foptd", 2.5, [20.0, 6.237]),
-    ("soptd", 1.3, [12.0, 4.0, 3.733]),
-    ("soptd-complex", 1.1, [0.4, 0.2, 2.005]),
-    ("integrating", 0.05, [10.0, 3.0041]),
-]
 
 
 @pytest.mark.parametrize(("name", "gain", "phi"), CASES)
 def test_noise_free_data_give_the_true_parameters(make_step, name, gain, phi):
-    cls = MODEL_CLASSES[name]
-    drift = 0.002 if cls.integrating else 0.0
-    t, u, y = make_step(cls.model(gain, np.array(phi)), 0.1, 600.0, drift=drift)
+    _, model, drift, truth = known_plant(name, gain, phi)
+    t, u, y = make_step(model, 0.1, 600.0, drift=drift)
     res = identify(t, u, y, name)
-    truth = dict(zip(cls.parameter_names, [gain, *phi, 3.0] + ([drift] if drift else []),
-                     strict=True))
     for key, value in truth.items():
         assert res.parameters[key] == pytest.approx(value, rel=1e-6), key
     assert res.best.rmse < 1e-9
@@ -45,8 +35,8 @@ def test_integrating_drift_gives_the_balancing_input(make_step):
 def test_auto_picks_the_class_of_the_data(make_step):
     rng = np.random.default_rng(3)
     for name, gain, phi in CASES:
-        cls = MODEL_CLASSES[name]
-        t, u, y = make_step(cls.model(gain, np.array(phi)), 0.2, 600.0)
+        _, model, _, _ = known_plant(name, gain, phi)
+        t, u, y = make_step(model, 0.2, 600.0)
         res = identify(t, u, y + 0.01 * rng.standard_normal(t.size), "auto")
         assert res.model_class == name
         assert res.criterion == "BIC"

@@ -8,26 +8,17 @@ every parameter. Measured when written: 36–40 hits per parameter (seeds 0…39
 
 import numpy as np
 import pytest
+from identify_cases import CASES, known_plant
 
-from gluedose.identification import MODEL_CLASSES, identify
+from gluedose.identification import identify
 
 SEEDS = 40
-# (class, gain, φ + dead time), as in test_identify_exact.py
-CASES = [
-    ("foptd", 2.5, [20.0, 6.237]),
-    ("soptd", 1.3, [12.0, 4.0, 3.733]),
-    ("soptd-complex", 1.1, [0.4, 0.2, 2.005]),
-    ("integrating", 0.05, [10.0, 3.0041]),
-]
 
 
 @pytest.mark.parametrize(("name", "gain", "phi"), CASES)
 def test_interval_coverage_over_seeds(make_step, name, gain, phi):
-    cls = MODEL_CLASSES[name]
-    drift = 0.002 if cls.integrating else 0.0
-    t, u, y0 = make_step(cls.model(gain, np.array(phi)), 0.2, 600.0, drift=drift)
-    truth = dict(zip(cls.parameter_names, [gain, *phi, 3.0] + ([drift] if drift else []),
-                     strict=True))
+    _, model, drift, truth = known_plant(name, gain, phi)
+    t, u, y0 = make_step(model, 0.2, 600.0, drift=drift)
     hits = dict.fromkeys(truth, 0)
     for seed in range(SEEDS):
         y = y0 + 0.05 * np.random.default_rng(seed).standard_normal(t.size)
