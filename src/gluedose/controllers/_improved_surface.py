@@ -84,7 +84,7 @@ import math
 
 import numpy as np
 
-from gluedose._kernel import kernel
+from gluedose._kernel import kernel, leaf_kernel
 from gluedose.controllers._smc_law import sat
 
 NEWTON_ITERATIONS = 60
@@ -266,11 +266,7 @@ def surface_smc_law(
     #   (inside the layer σ̇ = −k_s·σ; outside, v is pushed to the pump limit)
     sigma = e2 - g
     v_eq = (a0 * e1 + (a1 + slope) * e2) / b
-    if math.isfinite(k_sw):
-        v = v_eq - k_sw * sat(sigma * k_s / (b * k_sw))
-    else:
-        v = v_eq - k_s * sigma / b
-    return v, sigma
+    return reaching(v_eq, sigma, k_s, b, k_sw), sigma
 
 
 @kernel
@@ -282,12 +278,18 @@ def first_order_law(e1: float, a0: float, b: float, c_t: float, k_sw: float) -> 
     the tail rate c_t.
     """
     # σ = e1;  σ̇ = −a0·e1 + b·v;  v_eq = a0·e1/b;  v = v_eq − K·sat(σ·c_t/(b·K))
-    v_eq = a0 * e1 / b
+    return reaching(a0 * e1 / b, e1, c_t, b, k_sw), e1
+
+
+@leaf_kernel
+def reaching(v_eq: float, sigma: float, rate: float, b: float, k_sw: float) -> float:
+    """[S91] reaching law with boundary layer Φ = b·K/rate: v = v_eq − K·sat(σ/Φ).
+
+    Inside the layer σ̇ = −rate·σ; ``k_sw`` = ∞ drops the layer (v = v_eq − rate·σ/b).
+    """
     if math.isfinite(k_sw):
-        v = v_eq - k_sw * sat(e1 * c_t / (b * k_sw))
-    else:
-        v = v_eq - c_t * e1 / b
-    return v, e1
+        return v_eq - k_sw * sat(sigma * rate / (b * k_sw))
+    return v_eq - rate * sigma / b
 
 
 @kernel
