@@ -4,15 +4,19 @@ Importing this package never imports asyncua or pymodbus: the adapters import th
 their functions and raise :class:`~gluedose.errors.MissingDependency` when they are missing.
 """
 
-from gluedose.runtime._block import (
+from gluedose.blocks import (
+    BIT_NAMES,
     FAULT_REACTIONS,
     MODES,
+    PV_BAD,
     Commands,
     Event,
     LoopBlock,
     LoopConfig,
     LoopOutput,
     Reading,
+    Status,
+    bit_names,
 )
 from gluedose.runtime._config import RunSettings, build_settings
 from gluedose.runtime._core import Actuator, LoopStep, StepOutput, runtime_controller
@@ -25,7 +29,6 @@ from gluedose.runtime._scheduler import (
     LockstepClock,
     RealtimeClock,
 )
-from gluedose.runtime._status import BIT_NAMES, PV_BAD, Status, bit_names
 from gluedose.runtime._steptest import StepPlan, StepProgram, plan_step, run_steptest
 from gluedose.runtime._twin import Twin
 from gluedose.runtime._twin_server import TwinServer, loopback_only

@@ -50,8 +50,8 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from gluedose._tables import TableReader
+from gluedose.blocks._loop import LoopConfig
 from gluedose.errors import ConfigError
-from gluedose.runtime._block import LoopConfig
 from gluedose.runtime._faults import FaultSchedule, load_faults
 from gluedose.runtime._tags import (
     MODBUS_ENCODINGS,

@@ -32,8 +32,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from gluedose.blocks._status import bit_names
 from gluedose.errors import ConfigError
-from gluedose.runtime._status import bit_names
 
 log = logging.getLogger(__name__)
 

@@ -23,8 +23,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from gluedose.blocks._loop import Event, Reading
 from gluedose.errors import ConfigError, MissingDependency
-from gluedose.runtime._block import Event, Reading
 from gluedose.runtime._tags import (
     ModbusTag,
     ModbusTags,

@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 
 from gluedose._io import prepare_out_dir, write_json
-from gluedose.runtime._block import Commands, Event, LoopBlock
+from gluedose.blocks._loop import Commands, Event, LoopBlock
+from gluedose.blocks._status import BIT_NAMES
 from gluedose.runtime._config import IO_BUDGET, RunSettings, parse_plant
 from gluedose.runtime._core import Actuator, LoopStep, runtime_controller
 from gluedose.runtime._historian import Historian
@@ -49,7 +50,6 @@ from gluedose.runtime._scheduler import (
     LockstepClock,
     RealtimeClock,
 )
-from gluedose.runtime._status import BIT_NAMES
 from gluedose.runtime._twin import Twin
 from gluedose.runtime._twin_server import EmbeddedTwin, TwinServer, free_port
 from gluedose.simulation import SimulationResult, scenario_signals

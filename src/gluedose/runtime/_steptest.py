@@ -29,11 +29,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from gluedose.blocks._loop import Commands
+from gluedose.blocks._status import Status
 from gluedose.errors import ConfigError
-from gluedose.runtime._block import Commands
 from gluedose.runtime._config import RunSettings
 from gluedose.runtime._runner import CommandInbox, LoopRun, run_async
-from gluedose.runtime._status import Status
 
 log = logging.getLogger(__name__)
 

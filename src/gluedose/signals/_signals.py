@@ -51,7 +51,8 @@ def held_noise(t: np.ndarray, std: float, hold: float, rng: np.random.Generator)
         return np.zeros(t.shape)
     idx = np.floor(t / hold + 1e-9).astype(np.int64)
     values = rng.standard_normal(int(idx[-1]) + 1) * std
-    return values[idx]
+    held: np.ndarray = values[idx]
+    return held
 
 
 def measurement_noise(n: int, std: float, rng: np.random.Generator) -> np.ndarray:

@@ -81,9 +81,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from gluedose.blocks._status import PV_BAD, Status, bit_names
 from gluedose.errors import ConfigError
-from gluedose.runtime._core import StepOutput
-from gluedose.runtime._status import PV_BAD, Status, bit_names
+from gluedose.simulation import StepOutput
 
 MODES = ("inactive", "manual", "auto", "substitute")
 REQUESTABLE_MODES = ("inactive", "manual", "auto")
