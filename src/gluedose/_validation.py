@@ -50,3 +50,26 @@ def finite_signal(name: str, value: Any) -> float:
     if not math.isfinite(v):
         raise InvalidSignalError(f"{name} must be a finite number, got {value!r}")
     return v
+
+
+def count_param(name: str, value: Any, minimum: int = 0) -> int:
+    """Return ``value`` or raise ConfigError unless it is an integer >= ``minimum`` (not a bool)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Integral) \
+            or value < minimum:
+        raise ConfigError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def limit_param(name: str, value: Any) -> float:
+    """Return ``value`` as a float or raise ConfigError unless it is a number or ±inf (not NaN)."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, numbers.Real) \
+            or math.isnan(value):
+        raise ConfigError(f"{name} must be a number (±inf: no limit), got {value!r}")
+    return float(value)
+
+
+def choice_param(name: str, value: Any, options: tuple[str, ...]) -> str:
+    """Return ``value`` or raise ConfigError unless it is one of ``options``."""
+    if value not in options:
+        raise ConfigError(f"{name} must be one of {list(options)}, got {value!r}")
+    return str(value)

@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from gluedose.errors import ConfigError
 
 PRIORITIES = ("low", "medium", "high", "critical")
+_EPS = 1e-9  # [s] times that differ by less are equal
 STATES = ("normal", "unack", "ack", "rtn-unack", "shelved")
 #: States an operator sees on the alarm list (shelved alarms are listed apart).
 ANNUNCIATED = ("unack", "ack", "rtn-unack")
@@ -195,7 +196,7 @@ class Alarm:
         changes: list[AlarmChange] = []
         if condition != self._raw:
             self._raw, self._raw_since = condition, t
-        held = t - self._raw_since
+        held = t - self._raw_since + _EPS  # k·T − j·T differs from (k − j)·T in the last bit
         if message is not None and condition:
             self.message = message
         if self._raw and not self.active and held >= cfg.on_delay:

@@ -90,8 +90,9 @@ def test_a_bad_pv_never_reaches_the_controller_and_holds_the_output(reading, bit
     assert out.cv_applied == held
     assert [e.kind for e in out.events] == ["mode"]
     out = b.finish(out, True)
-    assert [e.kind for e in out.events] == ["mode", "fault"]
-    assert bit_names(bit)[0] in out.events[1].text
+    assert [e.kind for e in out.events] == ["mode", "fault", "alarm"]
+    assert out.events[1].text == bit_names(bit)[0]
+    assert out.events[2].text.startswith(f"{bit_names(bit)[0]} unack high: ")
 
 
 def test_pv_raw_keeps_what_was_read_and_pv_is_none_when_invalid():
@@ -250,10 +251,13 @@ def test_inactive_applies_the_safe_value():
     assert (out.mode, out.cv_applied) == ("inactive", -1.0)
 
 
-def test_bad_commands_are_refused_with_an_alarm():
+def test_bad_commands_are_refused_with_an_event():
     b, _ = block()
-    out = b.step(good(0.0), 0.0, Commands(mode="turbo", manual_value=math.nan))
-    assert [e.kind for e in out.events] == ["alarm", "alarm"]
+    out = b.step(good(0.0), 0.0, Commands(mode="turbo", manual_value=math.nan,
+                                          ack_alarm="nope"))
+    assert [e.kind for e in out.events] == ["write", "write", "write"]
+    assert all("refused" in e.text for e in out.events)
+    assert "no alarm 'nope'" in out.events[1].text
     assert out.mode == "auto"
 
 
@@ -264,10 +268,14 @@ def test_bad_controller_output_is_held_with_an_alarm():
             return math.nan
 
     b, _ = block(Bad())
-    out = b.step(good(0.0), 1.0)
+    out = b.finish(b.step(good(0.0), 1.0), True)
     assert out.cv_applied == 0.0
-    assert out.events[0].kind == "alarm"
+    assert [e.text for e in out.events] == [
+        "controller_output unack high: the controller's output nan is not usable: output held"]
     assert b.bad_outputs == 1
+    for _ in range(5):  # one alarm, not one per sample
+        assert b.finish(b.step(good(0.0), 1.0), True).events == []
+    assert b.bad_outputs == 6
 
 
 def test_write_failure_and_overrun_bits_and_events():
@@ -277,7 +285,8 @@ def test_write_failure_and_overrun_bits_and_events():
     assert [e.text for e in out.events if e.kind == "fault"] == ["io_write"]
     out = b.finish(b.step(good(0.0), 1.0), True)
     assert out.status == 0
-    assert [e.kind for e in out.events] == ["fault-cleared"]
+    assert [e.kind for e in out.events] == ["fault-cleared", "alarm"]
+    assert out.events[1].text.startswith("io_write rtn-unack high: ")
     assert b.latched == Status.IO_WRITE | Status.OVERRUN
     b.step(good(0.0), 1.0, Commands(ack=True))
     assert b.latched == 0
