@@ -20,11 +20,15 @@ from gluedose.metrics._step import (
     reference_edges,
     servo_step_metrics,
 )
+from gluedose.metrics._streaming import RunAccumulator, RunMeasures
 from gluedose.metrics._summary import (
     METRIC_KEYS,
     WINDUP_FRACTION,
     WINDUP_SPANS,
     compute_metrics,
+    metrics_record,
+    run_measures,
+    verdict,
     windup_fraction,
 )
 
@@ -36,6 +40,8 @@ __all__ = [
     "WINDUP_SPANS",
     "Edge",
     "EdgeResponse",
+    "RunAccumulator",
+    "RunMeasures",
     "StepMetrics",
     "Verdict",
     "classify",
@@ -46,9 +52,12 @@ __all__ = [
     "itae",
     "late_error",
     "level_end_error_pct",
+    "metrics_record",
     "reference_edges",
+    "run_measures",
     "saturation_fraction",
     "servo_step_metrics",
     "total_variation",
+    "verdict",
     "windup_fraction",
 ]

@@ -3,13 +3,20 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from gluedose._io import plain
-from gluedose.metrics._integral import iae, ise, itae, saturation_fraction, total_variation
-from gluedose.metrics._step import classify, iae_lower_bound, late_error, servo_step_metrics
+from gluedose.metrics._checks import sampling, signal
+from gluedose.metrics._step import iae_lower_bound, servo_step_metrics
+from gluedose.metrics._streaming import (
+    WINDUP_FRACTION,
+    WINDUP_SPANS,
+    RunAccumulator,
+    RunMeasures,
+)
 from gluedose.simulation import SimulationResult
 
 METRIC_KEYS = (
@@ -18,7 +25,8 @@ METRIC_KEYS = (
 )
 """Keys of the dict :func:`compute_metrics` returns, in the order they are written."""
 
-_RUN_KEYS = ("iae", "ise", "itae", "peak_abs_u", "tv_u", "saturation_fraction", "late_error")
+__all__ = ["WINDUP_FRACTION", "WINDUP_SPANS", "compute_metrics", "metrics_record", "run_measures",
+           "verdict", "windup_fraction"]
 
 
 def _samples_that_ran(result: SimulationResult) -> tuple[np.ndarray, ...]:
@@ -32,8 +40,8 @@ def _samples_that_ran(result: SimulationResult) -> tuple[np.ndarray, ...]:
     return tuple(c[:n] for c in cols)
 
 
-def _verdict(result: SimulationResult, t: np.ndarray, r: np.ndarray, y: np.ndarray,
-             diverged_at: float | None, servo: SimulationResult | None) -> str:
+def verdict(main: RunMeasures, diverged_at: float | None,
+            servo: SimulationResult | None) -> str:
     """Verdict of a run: divergence and limit cycles from the main run, settling from the servo.
 
     A mid-level disturbance step (plant-scale: +5 at t = 200 s) is a rejection task scored by
@@ -52,25 +60,24 @@ def _verdict(result: SimulationResult, t: np.ndarray, r: np.ndarray, y: np.ndarr
     * ``stable``: the servo run settles within the tolerance of :func:`classify` in the late
       window of every level (the main run, when no servo run is given);
     * ``not-settled``: otherwise.
+
+    ``main`` holds the main run's classification and windup share (:class:`RunAccumulator`).
     """
-    main = classify(t, r, y, diverged_at=diverged_at)
-    if main == "diverged":
-        return str(main)
+    if diverged_at is not None:
+        return "diverged"
     if servo is not None and servo.diverged:
         return "diverged"
-    clean: str = main
+    clean = main.classification
+    windup = main.windup_fraction
     if servo is not None:
-        st, sr, sy, _, _ = _samples_that_ran(servo)
-        clean = classify(st, sr, sy)
-    if "limit-cycle" in (main, clean):
+        sm = run_measures(servo)
+        clean = sm.classification
+        windup = max(windup, sm.windup_fraction)
+    if "limit-cycle" in (main.classification, clean):
         return "limit-cycle"
-    if max(windup_fraction(run) for run in (result, servo) if run is not None) > WINDUP_FRACTION:
+    if windup > WINDUP_FRACTION:
         return "windup"
-    return str(clean)
-
-
-WINDUP_FRACTION = 0.01
-WINDUP_SPANS = 10.0
+    return clean
 
 
 def windup_fraction(result: SimulationResult) -> float:
@@ -78,11 +85,44 @@ def windup_fraction(result: SimulationResult) -> float:
 
     0 without finite actuator limits (nothing to wind up against).
     """
-    span = result.u_max - result.u_min
-    if not math.isfinite(span) or result.u.size == 0:
-        return 0.0
-    excess = np.abs(np.asarray(result.u, float) - np.asarray(result.u_applied, float))
-    return float(np.mean(excess > WINDUP_SPANS * span))
+    return run_measures(result).windup_fraction if result.u.size else 0.0
+
+
+def run_measures(result: SimulationResult) -> RunMeasures:
+    """The run measures of a stored run (its samples that ran), checked, as one chunk."""
+    t, r, y, u, u_applied = _samples_that_ran(result)
+    acc = RunAccumulator(1.0, result.u_min, result.u_max, dead_time=result.dead_time)
+    if t.size >= 2:
+        ts, dt = sampling(t)
+        acc = RunAccumulator(dt, result.u_min, result.u_max, dead_time=result.dead_time)
+        acc.feed(ts, signal("r_clean", r, ts.size), signal("y", y, ts.size),
+                 signal("u", u, ts.size), signal("u_applied", u_applied, ts.size))
+    return acc.result()
+
+
+def metrics_record(main: RunMeasures, *, diverged_at: float | None,
+                   servo: SimulationResult | None, iae_bound: float,
+                   parameters: Mapping[str, Any]) -> dict[str, Any]:
+    """The metrics.json record from a run's measures (stored or streamed) and its servo run."""
+    if servo is None or servo.diverged:
+        overshoot = settling = math.nan
+    else:
+        step = servo_step_metrics(servo.t, servo.r_clean, servo.y, band=0.02)
+        overshoot, settling = step.overshoot_pct, step.settling_time
+    if diverged_at is None and servo is not None and servo.diverged_at is not None:
+        diverged_at = float(servo.diverged_at)
+    out = {
+        "iae": main.iae, "ise": main.ise, "itae": main.itae, "peak_abs_u": main.peak_abs_u,
+        "tv_u": main.tv_u, "saturation_fraction": main.saturation_fraction,
+        "late_error": main.late_error,
+        "overshoot_pct": float(overshoot),
+        "settling_time": float(settling),
+        "verdict": verdict(main, diverged_at, servo),
+        "diverged_at": diverged_at,
+        "iae_lower_bound": iae_bound,
+        "parameters": plain(dict(parameters)),
+    }
+    return {k: out[k] for k in METRIC_KEYS}
 
 
 def compute_metrics(result: SimulationResult,
@@ -122,38 +162,9 @@ def compute_metrics(result: SimulationResult,
     InvalidSignalError
         If a run that did not diverge holds non-finite samples or non-uniform times.
     """
-    t, r, y, u, u_applied = _samples_that_ran(result)
-    if t.size >= 2:
-        e = r - y
-        run: dict[str, float] = {
-            "iae": iae(t, e),
-            "ise": ise(t, e),
-            "itae": itae(t, e),
-            "peak_abs_u": float(np.max(np.abs(u))),
-            "tv_u": total_variation(u),
-            "saturation_fraction": saturation_fraction(u_applied, result.u_min, result.u_max),
-            "late_error": late_error(t, r, y),
-        }
-    else:
-        run = dict.fromkeys(_RUN_KEYS, math.nan)
-    if servo is None or servo.diverged:
-        overshoot = settling = math.nan
-    else:
-        step = servo_step_metrics(servo.t, servo.r_clean, servo.y, band=0.02)
-        overshoot, settling = step.overshoot_pct, step.settling_time
+    main = run_measures(result)
     diverged_at = None if result.diverged_at is None else float(result.diverged_at)
-    if diverged_at is None and servo is not None and servo.diverged_at is not None:
-        diverged_at = float(servo.diverged_at)
-    out = {
-        **run,
-        "overshoot_pct": float(overshoot),
-        "settling_time": float(settling),
-        "verdict": _verdict(result, t, r, y, diverged_at, servo),
-        "diverged_at": diverged_at,
-        "iae_lower_bound": (
-            iae_lower_bound(result.r_clean, result.dead_time, dt=result.dt)
-            if len(result.r_clean) else 0.0
-        ),
-        "parameters": plain(dict(result.parameters)),
-    }
-    return {k: out[k] for k in METRIC_KEYS}
+    bound = (iae_lower_bound(result.r_clean, result.dead_time, dt=result.dt)
+             if len(result.r_clean) else 0.0)
+    return metrics_record(main, diverged_at=diverged_at, servo=servo, iae_bound=bound,
+                          parameters=result.parameters)
