@@ -112,8 +112,8 @@ def test_derived_defaults_and_tag_tables(tmp_path):
     s = build_settings(None)  # plant-scale-noise: pump -15..35, no rate limit, 10 ms
     assert s.loop.readback_tolerance == pytest.approx(1.0)
     assert s.loop.readback_samples == 100
-    assert s.opcua.readback.node == "ns=2;s=Pump.Applied"
-    assert s.modbus.readback.address == 4
+    assert s.tags["opcua"].readback.node == "ns=2;s=Pump.Applied"
+    assert s.tags["modbus"].readback.address == 4
     cfg = tmp_path / "run.toml"
     cfg.write_text('[runtime]\nplant = "modbus://127.0.0.1:5020"\n'
                    "[modbus.pv]\naddress = 0\n[modbus.cv]\naddress = 10\n")
@@ -123,7 +123,7 @@ def test_derived_defaults_and_tag_tables(tmp_path):
                    '[modbus.readback]\naddress = 30\ntable = "input"\nscale = 0.01\n'
                    "[loop]\nreadback_samples = 7\n")
     s = build_settings(str(cfg))
-    assert (s.modbus.readback.address, s.modbus.readback.table) == (30, "input")
+    assert (s.tags["modbus"].readback.address, s.tags["modbus"].readback.table) == (30, "input")
     assert s.loop.readback_samples == 7
     cfg.write_text('[runtime]\n[opcua.pv]\nnode = "ns=2;s=A"\n[opcua.cv]\nnode = "ns=2;s=B"\n'
                    '[opcua.readback]\nnode = "ns=2;s=C"\nunit = "Hz"\n')

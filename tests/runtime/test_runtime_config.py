@@ -53,9 +53,9 @@ def test_a_good_config_resolves_every_part(tmp_path):
     s = build_settings(cfg(tmp_path, GOOD))
     assert (s.kind, s.period, s.cycles, s.loop.fault_reaction) == ("pi-simc", 0.05, 200, "safe")
     assert (s.loop.pv_min, s.loop.pv_max) == (-5.0, 50.0)
-    assert s.opcua.pv.node == 'ns=3;s="DB_Glue"."Flow"'
-    assert s.opcua.cv.scale == 0.5
-    assert (s.modbus.device_id, s.modbus.pv.table, s.modbus.cv.address) == (3, "input", 200)
+    assert s.tags["opcua"].pv.node == 'ns=3;s="DB_Glue"."Flow"'
+    assert s.tags["opcua"].cv.scale == 0.5
+    assert (s.tags["modbus"].device_id, s.tags["modbus"].pv.table, s.tags["modbus"].cv.address) == (3, "input", 200)
     assert s.io_timeout == 0.01
     assert str(s.out) == "gluedose-run"  # the default is the working folder
 

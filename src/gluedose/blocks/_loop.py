@@ -95,7 +95,7 @@ naming the bit, its return a ``fault-cleared`` event. ``overrun`` is counted, ne
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 from gluedose.blocks._alarms import AlarmChange, AlarmConfig, AlarmSet, AlarmView
 from gluedose.blocks._loop_types import (
@@ -379,8 +379,9 @@ class LoopBlock:
             return step.hold(u_out), u_out
         return step.manual(pv, sp, u_out), u_out
 
-    def step(self, reading: Reading, setpoint: float, commands: Commands = NO_COMMANDS,
-             *, overrun: bool = False) -> LoopOutput:
+    def step(self, reading: Reading, setpoint: float,
+             commands: Commands | Sequence[Commands] = NO_COMMANDS, *,
+             overrun: bool = False) -> LoopOutput:
         """Run one period.
 
         Parameters
@@ -389,8 +390,8 @@ class LoopBlock:
             The PV read this period (with its quality).
         setpoint : float
             The profile's setpoint (ignored once an operator wrote one).
-        commands : Commands
-            Operator commands of this period.
+        commands : Commands or sequence of Commands
+            Operator commands of this period (applied in order).
         overrun : bool
             The cycle started later than its deadline + one period.
 
@@ -402,7 +403,8 @@ class LoopBlock:
         """
         events: list[Event] = []
         status = int(Status.OVERRUN) if overrun else 0
-        self._commands(commands, events)
+        for cmd in (commands,) if isinstance(commands, Commands) else commands:
+            self._commands(cmd, events)
         sp, status = self._setpoint(setpoint, status)
         pv, status = self._validate(reading, status)
         stuck, status = self._readback(reading, status)

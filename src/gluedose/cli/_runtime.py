@@ -1,4 +1,4 @@
-"""``gluedose run``, ``gluedose twin`` and ``gluedose history`` (shared/DESIGN.md §6).
+"""``gluedose run``, ``gluedose twin``, ``gluedose steptest`` and ``gluedose history``.
 
 Every bad flag, file or key is a :class:`~gluedose.errors.ConfigError` raised before anything is
 written; the main CLI prints it on one line and exits with status 2. Runtime logging goes to
@@ -15,7 +15,6 @@ import math
 import signal
 import sys
 import time
-from pathlib import Path
 from typing import Any
 
 from gluedose.errors import ConfigError
@@ -72,7 +71,12 @@ def add_parser(sub: Any) -> None:
                    help="plant time runs X times wall time (twins only; default 1)")
     r.add_argument("--faults", metavar="FILE", help="fault schedule for the embedded twin")
     r.add_argument("--watchdog", metavar="S", type=_number("--watchdog"),
-                   help="the embedded twin's watchdog [s] (default 1)")
+                   help="the embedded twin's watchdog [s] (default 1; 0: off)")
+    r.add_argument("--connect-timeout", metavar="S", type=_number("--connect-timeout"),
+                   help="the plant must answer within S seconds at start (default 10)")
+    r.add_argument("--priority", metavar="fifo|nice|normal",
+                   help="scheduling of the control loop where permitted (default fifo: "
+                   "SCHED_FIFO, else nice -10, else normal)")
     r.add_argument("--out", metavar="DIR", help="output folder (default gluedose-run)")
     r.add_argument("--log-level", default="warning", metavar="LEVEL",
                    help="debug, info, warning (default), error")
@@ -97,6 +101,13 @@ def add_parser(sub: Any) -> None:
                    help="pump to its safe value after S s without a command (default 1; 0: off)")
     t.add_argument("--speed", metavar="X", type=_number("--speed"), default=1.0,
                    help="plant time runs X times wall time (default 1)")
+    t.add_argument("--safe-value", metavar="U", type=_number("--safe-value"), default=0.0,
+                   help="the pump's value when the watchdog trips (default 0)")
+    t.add_argument("--priority", metavar="fifo|nice|normal", default="normal",
+                   help="raise the twin's scheduling priority as a PLC's task runs (default "
+                   "normal; gluedose run starts its embedded twin with its own priority)")
+    t.add_argument("--no-disturbance", action="store_true",
+                   help="play the plant and the flowmeter noise only (the step test's twin)")
     t.add_argument("--out", metavar="DIR", default="gluedose-twin",
                    help="output folder for twin.json (default gluedose-twin)")
     t.add_argument("--log-level", default="warning", metavar="LEVEL",
@@ -169,19 +180,21 @@ def run_run(args: argparse.Namespace) -> int:
     s = build_settings(args.target, plant=args.plant, controller=args.controller,
                        period=args.period, duration=args.duration, clock=args.clock,
                        speed=args.speed, faults=args.faults, out=args.out,
-                       watchdog=args.watchdog)
+                       watchdog=args.watchdog, connect_timeout=args.connect_timeout,
+                       priority=args.priority)
     runtime_controller(s.scenario, s.kind, s.params, s.period)  # bad kind/params fail here
-    if s.cycles is None:
-        print(f"gluedose run: {s.kind} on {s.plant} ({s.scenario.name}), period {s.period:g} s: "
-              "Ctrl-C to stop", file=sys.stderr)
-    summary = run(s)
+    summary = run(s, announce=True)
+    if not summary.get("samples"):
+        wrote = ", ".join(summary.get("wrote", [])) or "nothing"
+        print(f"stopped before the first period ({summary.get('stopped', 'no period ran')}); "
+              f"wrote {wrote}")
+        return 0
     m = summary["metrics"]
-    iae = m.get("iae")
     print(f"{summary['samples']} samples, {summary['overruns']} overruns, lateness p99 "
           f"{_fmt(summary['lateness_ms']['p99'])} ms, {summary['reconnects']} reconnects, "
-          f"IAE {_fmt(iae)}, verdict {m.get('verdict')}")
-    print(f"wrote {summary['history']}, {Path(s.out) / 'summary.json'}, "
-          f"{Path(s.out) / 'plot.png'}")
+          f"{summary['mode_changes']} mode changes, IAE {_fmt(m.get('iae'))}, verdict "
+          f"{m.get('verdict')}")
+    print(f"wrote {', '.join(summary['wrote'])}")
     return 0
 
 
@@ -203,10 +216,13 @@ def run_twin(args: argparse.Namespace) -> int:
     """``gluedose twin``: serve until SIGINT/SIGTERM, then write DIR/twin.json."""
     from gluedose._io import prepare_out_dir, write_json
     from gluedose.runtime import Twin, TwinServer, load_faults
+    from gluedose.runtime._priority import raise_priority
     from gluedose.simulation import load_scenario
 
     _log_level(args)
     sc = load_scenario(args.scenario)
+    if args.no_disturbance:
+        sc = sc.override("disturbance", {})
     opcua = _host_port(args.opcua, "--opcua") if args.opcua else None
     modbus = _host_port(args.modbus, "--modbus") if args.modbus else None
     if opcua is None and modbus is None:
@@ -215,10 +231,16 @@ def run_twin(args: argparse.Namespace) -> int:
         raise ConfigError(f"--watchdog must be >= 0 [s] (0: off), got {args.watchdog!r}")
     if not args.speed > 0:
         raise ConfigError(f"--speed must be > 0, got {args.speed!r}")
+    if args.priority not in ("fifo", "nice", "normal"):
+        raise ConfigError(f"--priority must be one of fifo, nice, normal, got "
+                          f"{args.priority!r}")
     faults = load_faults(args.faults) if args.faults else None
-    out = prepare_out_dir(args.out)
-    twin = Twin(sc, faults, watchdog=args.watchdog or None, speed=args.speed)
+    twin = Twin(sc, faults, watchdog=args.watchdog or None, speed=args.speed,
+                u_safe=args.safe_value)
     server = TwinServer(twin, opcua=opcua, modbus=modbus)
+    where = " ".join(x for x in (
+        server.opcua_url and f"opcua={server.opcua_url}",
+        modbus and f"modbus={modbus[0]}:{modbus[1]}") if x)
 
     async def main() -> None:
         stop = asyncio.Event()
@@ -228,12 +250,12 @@ def run_twin(args: argparse.Namespace) -> int:
         try:
             await server.start()
         except OSError as exc:
-            raise ConfigError(f"cannot serve: {exc}") from None
-        where = " ".join(x for x in (
-            server.opcua_url and f"opcua={server.opcua_url}",
-            modbus and f"modbus={modbus[0]}:{modbus[1]}") if x)
+            with contextlib.suppress(Exception):
+                await asyncio.wait_for(server.stop(), 5.0)
+            raise ConfigError(f"cannot serve {where}: {exc.strerror or exc}") from None
+        prio = raise_priority(args.priority)
         print(f"gluedose twin {sc.name}: serving {where} (speed {args.speed:g}, watchdog "
-              f"{args.watchdog:g} s); Ctrl-C to stop", flush=True)
+              f"{args.watchdog:g} s, priority {prio}); Ctrl-C to stop", flush=True)
         try:
             await stop.wait()
         finally:
@@ -241,12 +263,11 @@ def run_twin(args: argparse.Namespace) -> int:
                 await asyncio.wait_for(server.stop(), 5.0)
 
     t0 = time.monotonic()
-    try:
-        asyncio.run(main())
-    finally:
-        report = twin.report()
-        report["wall_s"] = time.monotonic() - t0
-        write_json(out / "twin.json", report)
+    asyncio.run(main())  # a ConfigError (busy port) leaves before anything is written
+    out = prepare_out_dir(args.out)
+    report = twin.report()
+    report["wall_s"] = time.monotonic() - t0
+    write_json(out / "twin.json", report)
     print(f"wrote {out / 'twin.json'} ({len(twin.log.watchdog_trips)} watchdog trip(s))",
           flush=True)
     return 0
@@ -263,7 +284,11 @@ def run_history(args: argparse.Namespace) -> int:
 
 
 def run_steptest_cli(args: argparse.Namespace) -> int:
-    """``gluedose steptest``: check the plan, run it through the runtime, identify, write."""
+    """``gluedose steptest``: check the plan, run it through the runtime, identify, write.
+
+    Exit status 0 with a model, 1 without one (aborted, not identifiable), 130 when stopped by
+    Ctrl-C / SIGTERM (the data so far kept, and identified when the step was taken).
+    """
     from gluedose._io import write_json
     from gluedose.cli._identify import summary_table
     from gluedose.report import plot_identification, save
@@ -273,21 +298,27 @@ def run_steptest_cli(args: argparse.Namespace) -> int:
     s = build_settings(args.target, plant=args.plant, period=args.period,
                        duration=args.duration, clock=args.clock, speed=args.speed, out=args.out)
     plan = plan_step(s, args.du, u0=args.u0, settle=args.settle)
-    report = run_steptest(s, plan, args.model, with_disturbance=args.with_disturbance)
+
+    def progress(text: str) -> None:
+        print(f"gluedose steptest: {text}", file=sys.stderr, flush=True)
+
+    report = run_steptest(s, plan, args.model, with_disturbance=args.with_disturbance,
+                          progress=progress)
     out = s.out
     result = report.pop("result", None)
     write_json(out / "steptest.json", report)
+    stopped = 130 if report["interrupted"] else None
     if result is None:
-        print(f"step test: {report['abort_reason'] or 'done'}; no model: "
-              f"{report['identify_error']}", file=sys.stderr)
+        print(f"step test: {report['abort_reason'] or ('stopped' if stopped else 'done')}; "
+              f"no model: {report['identify_error']}", file=sys.stderr)
         print(f"wrote {out / 'steptest.json'}, {out / 'history.sqlite'}")
-        return 1
+        return stopped or 1
     write_json(out / "model.json", result.as_dict())
     (out / "model.toml").write_text(result.toml(), encoding="utf-8")
     save(plot_identification(result), out / "fit.png")
     print(f"step test {plan.u0:g} -> {plan.u1:g} at t = {plan.settle:g} s, "
-          f"{plan.duration:g} s on {s.plant}")
+          f"{plan.duration:g} s on {s.plant}" + (" (stopped early)" if stopped else ""))
     print(summary_table(result))
     print(f"\nwrote {out / 'model.json'}, {out / 'model.toml'}, {out / 'fit.png'}, "
           f"{out / 'steptest.json'}, {out / 'history.sqlite'}")
-    return 0
+    return stopped or 0

@@ -22,11 +22,13 @@ from gluedose.runtime._config import RunSettings, build_settings
 from gluedose.runtime._core import Actuator, LoopStep, StepOutput, runtime_controller
 from gluedose.runtime._faults import load_faults
 from gluedose.runtime._historian import Historian, export_csv
-from gluedose.runtime._runner import CommandInbox, LoopRun, run, run_async
+from gluedose.runtime._loop_run import CommandInbox, LoopRun
+from gluedose.runtime._runner import run, run_async
 from gluedose.runtime._scheduler import (
     CycleTiming,
     FixedRateScheduler,
     LockstepClock,
+    QuantileSketch,
     RealtimeClock,
 )
 from gluedose.runtime._steptest import StepPlan, StepProgram, plan_step, run_steptest
@@ -51,6 +53,7 @@ __all__ = [
     "LoopOutput",
     "LoopRun",
     "LoopStep",
+    "QuantileSketch",
     "Reading",
     "RealtimeClock",
     "RunSettings",

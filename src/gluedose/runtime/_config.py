@@ -11,15 +11,19 @@ A CONFIG is recognised by its ``[runtime]`` table (a scenario file has none)::
     clock = "realtime"               # realtime | lockstep (twin only)
     speed = 1.0                      # plant time / wall time (twins only)
     faults = "faults.toml"           # twin fault schedule (twin only)
-    watchdog = 1.0                   # embedded twin's watchdog [s]
+    watchdog = 1.0                   # embedded twin's watchdog [s] (0: off)
+    connect_timeout = 10.0           # [s] the plant must answer within this at start
+    priority = "fifo"                # fifo | nice | normal: scheduling of the control loop
     out = "gluedose-run"
 
     [controller]                     # parameters of the kind
     [loop]                           # LoopConfig: pv_min, pv_max, pv_rate_max, frozen_samples,
-                                     # frozen_tolerance, frozen_output_move, sp_min, sp_max,
-                                     # sp_rate_max, u_safe, u_substitute, fault_reaction,
-                                     # recovery, recover_samples, resume_samples,
-                                     # readback_tolerance, readback_samples, initial_mode, name
+                                     # frozen_tolerance, frozen_output_move, noise_std,
+                                     # estimate_noise, pv_resolution, frozen_repeats, sp_min,
+                                     # sp_max, sp_rate_max, u_safe, u_substitute,
+                                     # fault_reaction, fault_samples, recovery,
+                                     # recover_samples, resume_samples, readback_tolerance,
+                                     # readback_samples, alarm_off_delay, initial_mode, name
     [io]                             # timeout, connect_timeout, backoff_min, backoff_max,
                                      # drop_after
     [opcua.pv]   node = "ns=3;s=\\"DB_Glue\\".\\"Flow\\"", type = "Double", scale = 1, offset = 0
@@ -32,7 +36,8 @@ A CONFIG is recognised by its ``[runtime]`` table (a scenario file has none)::
                  scale = 1, offset = 0
     [modbus.cv]  address = 10, ...
 
-Relative paths (scenario, faults, out) are relative to the CONFIG file. Command-line flags
+A protocol's tag table is read by its adapter (:mod:`gluedose.runtime._adapters`). Relative
+paths (scenario, faults, out) are relative to the CONFIG file. Command-line flags
 override the file. Every unknown table or key, wrong type or bad value is a ConfigError naming
 the file, the key and the value. Loop defaults the file leaves out are derived from the scenario
 (:func:`derived_loop_defaults`).
@@ -45,41 +50,26 @@ import tomllib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
-from urllib.parse import urlsplit
 
 import numpy as np
 
 from gluedose._tables import TableReader
 from gluedose.blocks._loop import LoopConfig
 from gluedose.errors import ConfigError
+from gluedose.runtime._adapters import ADAPTERS, parse_plant
 from gluedose.runtime._faults import FaultSchedule, load_faults
-from gluedose.runtime._tags import (
-    MODBUS_ENCODINGS,
-    MODBUS_TABLES,
-    OPCUA_TYPES,
-    WORD_ORDERS,
-    ModbusTag,
-    ModbusTags,
-    OpcuaTag,
-    OpcuaTags,
-    check_scale,
-)
-from gluedose.runtime._twin_server import TWIN_MODBUS_TAGS, TWIN_OPCUA_TAGS
 from gluedose.simulation import Scenario, load_scenario
 
-IO_BUDGET = 0.9  # a cycle's read and write end by this fraction of the wall period
 DEFAULT_SCENARIO = "plant-scale-noise"
 DEFAULT_KIND = "improved"
 DEFAULT_OUT = "gluedose-run"
 CLOCKS = ("realtime", "lockstep")
+PRIORITIES = ("fifo", "nice", "normal")
 _RUNTIME_KEYS = {"scenario", "plant", "controller", "period", "duration", "clock", "speed",
-                 "faults", "watchdog", "out"}
-_TOP = {"runtime", "controller", "loop", "io", "opcua", "modbus"}
+                 "faults", "watchdog", "out", "connect_timeout", "priority"}
+_TOP = {"runtime", "controller", "loop", "io"} | {a.table for a in ADAPTERS.values()}
 _LOOP_KEYS = {f.name for f in fields(LoopConfig)} - {"period"}
 _IO_KEYS = {"timeout", "connect_timeout", "backoff_min", "backoff_max", "drop_after"}
-_OPCUA_TAG_KEYS = {"node", "type", "scale", "offset"}
-_MODBUS_TAG_KEYS = {"address", "table", "encoding", "word_order", "scale", "offset"}
-_SIGNALS: tuple[str, ...] = ("pv", "cv", "y_true", "watchdog", "readback")
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,110 +97,43 @@ class RunSettings:
     clock: str
     speed: float
     faults: FaultSchedule | None
-    watchdog: float
+    watchdog: float | None  # None: off
     out: Path
     loop: LoopConfig
     io: IOConfig
-    opcua: OpcuaTags
-    modbus: ModbusTags
+    tags: dict[str, Any]  # tag map by adapter table (opcua, modbus)
     source: str
+    scenario_ref: str  # the scenario as given (a path or a built-in name)
+    connect_timeout: float
+    priority: str
+
+    @property
+    def scheme(self) -> str:
+        """``twin`` or the plant URL's scheme."""
+        return parse_plant(self.plant)[0]
+
+    @property
+    def plant_tags(self) -> Any:
+        """The tag map the plant is reached with (the twin's own OPC UA map for ``twin``)."""
+        return self.tags[ADAPTERS["opc.tcp" if self.scheme == "twin" else self.scheme].table]
 
     @property
     def io_timeout(self) -> float:
-        """Bound of each read and each write [wall s] (default 0.6 × the wall period).
+        """Bound of each read and of each write [wall s] (default 0.6 × the wall period).
 
-        A cycle's I/O also shares one budget: the write must end 0.9 periods after the cycle
-        started (:data:`IO_BUDGET`), so the next cycle always starts on time.
+        Each call gets it in full from the moment it starts (:mod:`gluedose.runtime._plantio`).
         """
         wall_period = self.period / self.speed
         return self.io.timeout if self.io.timeout is not None else 0.6 * wall_period
 
 
-def parse_plant(text: str, where: str = "--plant") -> tuple[str, str, int]:
-    """``twin`` | ``opc.tcp://HOST:PORT[/path]`` | ``modbus://HOST:PORT`` → (scheme, host, port)."""
-    if text == "twin":
-        return "twin", "", 0
-    try:
-        u = urlsplit(text)
-        port = u.port
-    except ValueError:
-        port, u = None, None
-    if u is None or u.scheme not in ("opc.tcp", "modbus") or not u.hostname or port is None:
-        raise ConfigError(f"{where} {text!r}: expected twin, opc.tcp://HOST:PORT or "
-                          "modbus://HOST:PORT")
-    return u.scheme, u.hostname, port
+def _tags(top: TableReader) -> dict[str, Any]:
+    """Every adapter's tag map: from its CONFIG table, or the twin's."""
+    return {a.table: a.parse_tags(top.table(a.table) if top.has(a.table) else None)
+            for a in ADAPTERS.values()}
 
 
-def _opcua_tag(t: TableReader, default_type: str) -> OpcuaTag:
-    t.required("node")
-    node = t.string("node")
-    scale = t.number("scale", 1.0)
-    tag = OpcuaTag(str(node), t.choice("type", default_type, OPCUA_TYPES),
-                   check_scale(t.name("scale"), scale), t.number("offset", 0.0))
-    t.done(tuple(sorted(_OPCUA_TAG_KEYS)))
-    return tag
-
-
-def _modbus_tag(t: TableReader, name: str, default_encoding: str) -> ModbusTag:
-    t.required("address")
-    addr = t.integer("address", 0)
-    if not 0 <= addr <= 65535:
-        raise ConfigError(f"{t.name('address')} must be in 0..65535, got {addr!r}")
-    tag = ModbusTag(addr, t.choice("table", "holding", MODBUS_TABLES),
-                    t.choice("encoding", default_encoding, tuple(MODBUS_ENCODINGS)),
-                    t.choice("word_order", "big", WORD_ORDERS),
-                    check_scale(t.name("scale"), t.number("scale", 1.0)),
-                    t.number("offset", 0.0))
-    t.done(tuple(sorted(_MODBUS_TAG_KEYS)))
-    if name == "cv" and tag.table != "holding":
-        raise ConfigError(f"{t.name('table')}: the output must be a holding register, got "
-                          f"{tag.table!r}")
-    return tag
-
-
-def _sub(t: TableReader, key: str) -> TableReader | None:
-    return t.table(key) if t.has(key) else None
-
-
-def _tags(top: TableReader) -> tuple[OpcuaTags, ModbusTags]:
-    if not top.has("opcua"):
-        ua_tags = OpcuaTags(OpcuaTag(TWIN_OPCUA_TAGS["pv"]), OpcuaTag(TWIN_OPCUA_TAGS["cv"]),
-                            y_true=OpcuaTag(TWIN_OPCUA_TAGS["y_true"]),
-                            watchdog=OpcuaTag(TWIN_OPCUA_TAGS["watchdog"], "Boolean"),
-                            readback=OpcuaTag(TWIN_OPCUA_TAGS["pump"]))
-    else:
-        t = top.table("opcua")
-        t.required("pv", "cv")
-        y_true, watchdog, rb = _sub(t, "y_true"), _sub(t, "watchdog"), _sub(t, "readback")
-        ua_tags = OpcuaTags(_opcua_tag(t.table("pv"), "Double"),
-                            _opcua_tag(t.table("cv"), "Double"),
-                            None if y_true is None else _opcua_tag(y_true, "Double"),
-                            None if watchdog is None else _opcua_tag(watchdog, "Boolean"),
-                            None if rb is None else _opcua_tag(rb, "Double"))
-        t.done(_SIGNALS)
-    if not top.has("modbus"):
-        mb_tags = ModbusTags(ModbusTag(TWIN_MODBUS_TAGS["pv"]), ModbusTag(TWIN_MODBUS_TAGS["cv"]),
-                             device_id=1, y_true=ModbusTag(TWIN_MODBUS_TAGS["y_true"]),
-                             watchdog=ModbusTag(TWIN_MODBUS_TAGS["watchdog"], encoding="uint16"),
-                             readback=ModbusTag(TWIN_MODBUS_TAGS["pump"]))
-    else:
-        t = top.table("modbus")
-        t.required("pv", "cv")
-        dev = t.integer("device_id", 1)
-        if not 0 <= dev <= 247:
-            raise ConfigError(f"{t.name('device_id')} must be in 0..247, got {dev!r}")
-        y_true, watchdog, rb = _sub(t, "y_true"), _sub(t, "watchdog"), _sub(t, "readback")
-        mb_tags = ModbusTags(
-            _modbus_tag(t.table("pv"), "pv", "float32"),
-            _modbus_tag(t.table("cv"), "cv", "float32"), dev,
-            None if y_true is None else _modbus_tag(y_true, "y_true", "float32"),
-            None if watchdog is None else _modbus_tag(watchdog, "watchdog", "uint16"),
-            None if rb is None else _modbus_tag(rb, "readback", "float32"))
-        t.done((*_SIGNALS, "device_id"))
-    return ua_tags, mb_tags
-
-
-def derived_loop_defaults(sc: Scenario, period: float) -> dict[str, Any]:
+def derived_loop_defaults(sc: Scenario, period: float, *, twin: bool = True) -> dict[str, Any]:
     """Loop limits a scenario implies, for the keys a CONFIG leaves out.
 
     * ``pv_min``/``pv_max``: what the pump can drive the flow to, G(0)·[u_min − d̂, u_max + d̂]
@@ -226,6 +149,13 @@ def derived_loop_defaults(sc: Scenario, period: float) -> dict[str, Any]:
     * ``readback_tolerance``: 2 % of the pump's span plus one period of its rate limit (a VFD
       ramping as fast as the actuator allows lags its command by that much), and
       ``readback_samples``: one second of samples; no check for an unbounded pump.
+    * ``fault_samples``: 50 ms of periods, at least 3 (a reply late by a stall of the machine
+      is a late sample; three in a row, or 50 ms, is a fault).
+    * ``alarm_off_delay``: 1 s (a condition that flickers makes one alarm).
+    * frozen detection's noise rule: on the twin (``twin``) ``noise_std`` is the scenario's
+      flowmeter noise when there is some and every period reads a fresh noise sample (period ≥
+      the scenario's dt), and the noise rule is off for a noiseless twin; against a real plant
+      the chance of a repeated reading is estimated online (``estimate_noise``).
     """
     from scipy.signal import step
 
@@ -257,19 +187,32 @@ def derived_loop_defaults(sc: Scenario, period: float) -> dict[str, Any]:
         ramp = a.rate_max * period if a.rate_max is not None else 0.0
         out["readback_tolerance"] = 0.02 * (a.u_max - a.u_min) + ramp
     out["readback_samples"] = max(1, math.ceil(1.0 / period))
+    out["fault_samples"] = max(3, math.ceil(0.05 / period - 1e-9))
+    out["alarm_off_delay"] = 1.0
+    if not twin:
+        out["estimate_noise"] = True
+    elif sc.measurement_noise_std > 0 and period >= sc.run.dt * (1 - 1e-9):
+        out["noise_std"] = float(sc.measurement_noise_std)
     return out
 
 
-def _loop_config(sc: Scenario, period: float, top: TableReader) -> LoopConfig:
-    values = derived_loop_defaults(sc, period)
+_LOOP_INTEGERS = {"frozen_samples", "recover_samples", "resume_samples", "readback_samples",
+                  "fault_samples", "frozen_repeats"}
+_LOOP_STRINGS = {"fault_reaction", "recovery", "initial_mode", "name"}
+
+
+def _loop_config(sc: Scenario, period: float, top: TableReader, twin: bool) -> LoopConfig:
+    values = derived_loop_defaults(sc, period, twin=twin)
     t = top.table("loop")
     for key in sorted(_LOOP_KEYS):
         if not t.has(key):
             continue
-        if key in ("frozen_samples", "recover_samples", "resume_samples", "readback_samples"):
+        if key in _LOOP_INTEGERS:
             values[key] = t.integer(key, 0)
-        elif key in ("fault_reaction", "recovery", "initial_mode", "name"):
+        elif key in _LOOP_STRINGS:
             values[key] = t.string(key)
+        elif key == "estimate_noise":
+            values[key] = t.boolean(key, False)
         else:
             values[key] = t.number(key, allow_inf=True)
     t.done(tuple(sorted(_LOOP_KEYS)))
@@ -306,7 +249,9 @@ def build_settings(target: str | None, *, plant: str | None = None,
                    controller: str | None = None, period: float | None = None,
                    duration: float | None = None, clock: str | None = None,
                    speed: float | None = None, faults: str | None = None,
-                   out: str | None = None, watchdog: float | None = None) -> RunSettings:
+                   out: str | None = None, watchdog: float | None = None,
+                   connect_timeout: float | None = None,
+                   priority: str | None = None) -> RunSettings:
     """Resolve a run from SCENARIO|CONFIG and the command-line flags (flags win).
 
     Raises
@@ -340,7 +285,9 @@ def build_settings(target: str | None, *, plant: str | None = None,
     f_controller = rt.string("controller")
     f_period = rt.positive("period")
     f_speed = rt.positive("speed")
-    f_watchdog = rt.positive("watchdog")
+    f_watchdog = rt.nonnegative("watchdog")
+    f_connect = rt.positive("connect_timeout")
+    f_priority = rt.choice("priority", "fifo", PRIORITIES)
     f_duration = rt.nonnegative("duration")
     f_clock = rt.choice("clock", "realtime", CLOCKS)
     f_faults = rt.string("faults")
@@ -371,7 +318,17 @@ def build_settings(target: str | None, *, plant: str | None = None,
 
     per = flag_positive("--period", period, f_period) or sc.run.dt
     spd = flag_positive("--speed", speed, f_speed) or 1.0
-    wd = flag_positive("--watchdog", watchdog, f_watchdog) or 1.0
+    if scheme != "twin" and spd != 1.0:
+        raise ConfigError(f"--speed acts on the embedded twin only (a plant's time is its own), "
+                          f"got {spd!r} with the plant {plant_s!r}")
+    if watchdog is not None and not (math.isfinite(watchdog) and watchdog >= 0):
+        raise ConfigError(f"--watchdog must be a number >= 0 [s] (0: off), got {watchdog!r}")
+    wd_s = watchdog if watchdog is not None else (f_watchdog if f_watchdog is not None else 1.0)
+    wd = None if wd_s == 0 else float(wd_s)
+    conn = flag_positive("--connect-timeout", connect_timeout, f_connect) or 10.0
+    prio = priority or f_priority
+    if prio not in PRIORITIES:
+        raise ConfigError(f"--priority must be one of {list(PRIORITIES)}, got {prio!r}")
     if duration is not None and not (math.isfinite(duration) and duration >= 0):
         raise ConfigError(f"--duration must be a number >= 0 [s], got {duration!r}")
     if duration is None:
@@ -400,14 +357,15 @@ def build_settings(target: str | None, *, plant: str | None = None,
                               "(lockstep reaches the twin in-process)")
     out_dir = Path(out or rel(f_out, must_exist=False) or DEFAULT_OUT)
 
-    loop = _loop_config(sc, per, top)
+    loop = _loop_config(sc, per, top, twin=scheme == "twin")
     io = _io_config(top)
-    ua_tags, mb_tags = _tags(top)
+    tags = _tags(top)
     top.done(tuple(sorted(_TOP)))
     settings = RunSettings(
         scenario=sc, scenario_given=scenario_given, plant=plant_s, kind=kind, params=params,
         period=per, cycles=cycles, clock=clk, speed=spd, faults=schedule, watchdog=wd,
-        out=out_dir, loop=loop, io=io, opcua=ua_tags, modbus=mb_tags, source=source,
+        out=out_dir, loop=loop, io=io, tags=tags, source=source,
+        scenario_ref=scenario_ref or DEFAULT_SCENARIO, connect_timeout=conn, priority=prio,
     )
     if clk == "realtime" and not settings.io_timeout < per / spd:
         raise ConfigError(f"{source}: [io].timeout ({settings.io_timeout!r} s) must be shorter "

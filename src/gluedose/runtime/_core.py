@@ -1,9 +1,10 @@
-"""The core loop step the runtime builds on (issue 10), re-exported for the runtime.
+"""The core loop step the runtime builds on, re-exported for the runtime.
 
 The runtime never re-implements the sample step: every period goes through the core's
 :class:`~gluedose.simulation.LoopStep` (update → bad-output policy → actuator → track), the one
-shared by the scalar engine, the batch engine and the line. The loop block only chooses which of
-its three calls runs (``auto``, ``manual``, ``hold``) and with which output.
+the scalar engine uses; the batch engine shares its output policy (``output_step``) inside its
+compiled loop. The loop block only chooses which of its calls runs (``auto``, ``manual``,
+``hold``) and with which output.
 """
 
 from __future__ import annotations

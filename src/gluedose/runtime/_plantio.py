@@ -1,17 +1,24 @@
-"""Plant I/O: the adapters (OPC UA, Modbus TCP, in-process twin) and the link supervisor.
+"""Plant I/O: the adapter protocol, the adapter seam, bounded calls and the link supervisor.
 
 An adapter only moves values: ``connect`` / ``read`` / ``write`` / ``close``, each raising
-:class:`PlantIOError` on any failure. :class:`Link` wraps one and owns the policy:
+:class:`PlantIOError` on any failure; a protocol is one module (``_io_opcua``, ``_io_modbus``)
+that exports an :class:`Adapter` — its URL scheme, its CONFIG table of tags, its tag parser and
+its factory — listed in :data:`gluedose.runtime._adapters.ADAPTERS`. :class:`Link` wraps one
+and owns the policy:
 
-* every call is bounded by ``timeout`` (shorter than the period) — nothing blocks the loop;
-* a lost connection, or ``drop_after`` failed calls in a row (timeouts, bad replies), drops
-  the connection and wakes the reconnect supervisor; a single timeout only fails that call
-  (OPC UA and Modbus TCP both match replies to requests, so a late reply is discarded);
+* every call is bounded by its own full ``timeout`` from the moment it starts (a deadline, not
+  what is left of the period): a write started late still gets all of it;
+* a busy machine is not a slow plant: when the timer of a call fires late because *this*
+  process could not run (it was descheduled, or the event loop was blocked), the call gets the
+  time it lost once more, and a reply that arrived meanwhile is taken (:func:`bounded`);
+* a failed call fails only that period (a late sample, counted; the loop block decides when a
+  run of them is a fault); a lost connection, or ``drop_after`` failed calls in a row, drops the
+  connection and wakes the reconnect supervisor (OPC UA and Modbus TCP both match replies to
+  requests, so a late reply is discarded);
 * the supervisor reconnects with a backoff from ``backoff_min`` doubling to ``backoff_max``
   (≤ 0.5 s), each attempt bounded by ``connect_timeout``; meanwhile calls fail at once;
-* pymodbus' own retries and reconnects are off (``retries=0``, ``reconnect_delay=0``: its
-  defaults stall a caller 12 s and back off to 300 s), asyncua's auto-reconnect is not used
-  (its cap defaults to 30 s): this supervisor is the one reconnect policy.
+* at start the plant must answer within the run's ``--connect-timeout``
+  (:meth:`Link.start` raises :class:`~gluedose.errors.ConfigError` naming the address).
 """
 
 from __future__ import annotations
@@ -20,23 +27,18 @@ import asyncio
 import contextlib
 import logging
 import time
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
-from gluedose.blocks._loop import Event, Reading
-from gluedose.errors import ConfigError, MissingDependency
-from gluedose.runtime._tags import (
-    ModbusTag,
-    ModbusTags,
-    OpcuaTag,
-    OpcuaTags,
-    decode_registers,
-    encode_registers,
-    to_engineering,
-    to_raw,
-)
+from gluedose._tables import TableReader
+from gluedose.blocks import Event, Reading
+from gluedose.errors import ConfigError
 
 log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+STALL_FACTOR = 0.5  # a timer late by more than this share of its timeout was our own stall
 
 
 class PlantIOError(Exception):
@@ -78,285 +80,51 @@ class PlantIO(Protocol):
         """Close (never raises)."""
 
 
-# -- in-process twin (lockstep) ----------------------------------------------------------------
-class DirectTwinIO:
-    """The embedded twin called directly (``--clock lockstep``): same values, no network."""
+@dataclass(frozen=True, slots=True)
+class Adapter:
+    """One PLC protocol: what the runtime needs to know of it (the seam of a new protocol).
 
-    def __init__(self, twin: Any) -> None:
-        self.twin = twin
-        self.description = f"twin {twin.scenario.name} (in-process, lockstep)"
+    ``parse_tags(table)`` reads the protocol's CONFIG table (``None``: the twin's tag map);
+    ``make(url, host, port, tags, timeout)`` builds the :class:`PlantIO`.
+    """
 
-    async def connect(self, timeout: float) -> None:
-        """Nothing to open."""
-
-    async def read(self) -> PlantSample:
-        """The twin's flowmeter and true output now."""
-        return PlantSample(self.twin.measure(), self.twin.true_output(), self.twin.tripped,
-                           self.twin.pump)
-
-    async def write(self, cv: float) -> None:
-        """A pump command now."""
-        self.twin.command(cv)
-
-    async def close(self) -> None:
-        """Nothing to close."""
+    scheme: str
+    table: str
+    parse_tags: Callable[[TableReader | None], Any]
+    make: Callable[[str, str, int, Any, float], PlantIO]
+    serves_y_true: Callable[[Any], bool]
+    serves_readback: Callable[[Any], bool]
 
 
-# -- OPC UA ------------------------------------------------------------------------------------
-class OpcuaIO:
-    """An OPC UA server (asyncua client; security None; one Read and one Write a period)."""
-
-    def __init__(self, url: str, tags: OpcuaTags, timeout: float) -> None:
-        try:
-            from asyncua import ua
-        except ImportError as e:
-            raise MissingDependency("pip install 'gluedose[opcua]'") from e
-        self._ua = ua
-        self.url = url
-        self.tags = tags
-        self.timeout = timeout
-        self.description = f"OPC UA {url}"
-        self._client: Any = None
-        self._read_nodes: list[Any] = []
-        self._read_tags: list[tuple[str, OpcuaTag]] = []
-        self._cv_node: Any = None
-        self._cv_type = getattr(ua.VariantType, tags.cv.type)
-        logging.getLogger("asyncua").setLevel(logging.ERROR)
-
-    async def connect(self, timeout: float) -> None:
-        """Connect and resolve the tag map's node ids."""
-        from asyncua.client.client import Client
-
-        ua = self._ua
-        # asyncua's own per-request timeout must let the session handshake through under load;
-        # the per-period bound is the Link's wait_for. Its health probe is slowed to 10 s: a
-        # lost link shows in the very next period's read.
-        client = Client(self.url, timeout=max(timeout, 0.05), watchdog_intervall=10.0)
-        try:
-            await asyncio.wait_for(client.connect(), timeout)
-        except (OSError, ua.UaError, EOFError) as exc:  # OSError covers timeouts, refusals
-            await self._drop(client)
-            raise PlantIOError(f"connect {self.url}: {type(exc).__name__}: {exc}",
-                               lost=True) from None
-        try:
-            self._read_tags = [(name, tag) for name, tag in
-                               (("pv", self.tags.pv), ("y_true", self.tags.y_true),
-                                ("watchdog", self.tags.watchdog),
-                                ("readback", self.tags.readback)) if tag is not None]
-            self._read_nodes = [client.get_node(tag.node) for _, tag in self._read_tags]
-            self._cv_node = client.get_node(self.tags.cv.node)
-        except (ValueError, ua.UaError) as exc:
-            await self._drop(client)
-            raise ConfigError(f"OPC UA tag map: bad node id: {exc}") from None
-        # the server must know every node of the tag map: a wrong id is a configuration error
-        try:
-            res = await asyncio.wait_for(
-                client.read_attributes([*self._read_nodes, self._cv_node]), timeout)
-        except (OSError, ua.UaError, EOFError) as exc:
-            await self._drop(client)
-            raise PlantIOError(f"connect {self.url}: {type(exc).__name__}: {exc}",
-                               lost=True) from None
-        tags = [t for _, t in self._read_tags] + [self.tags.cv]
-        for tag, dv in zip(tags, res, strict=True):
-            code = dv.StatusCode
-            if code is not None and code.value in (ua.StatusCodes.BadNodeIdUnknown,
-                                                   ua.StatusCodes.BadNodeIdInvalid):
-                await self._drop(client)
-                raise ConfigError(f"OPC UA tag map: {self.url} has no node {tag.node!r} "
-                                  f"({code.name})")
-        self._client = client
-
-    async def _drop(self, client: Any) -> None:
-        with contextlib.suppress(Exception):  # a dead connection may fail in any way
-            await asyncio.wait_for(client.disconnect(), 0.3)
-        with contextlib.suppress(Exception):
-            client.uaclient.protocol.transport.abort()
-
-    async def read(self) -> PlantSample:
-        """One Read service call of PV (+ diagnostics); a bad status fails the read."""
-        if self._client is None:
-            raise PlantIOError("not connected", lost=True)
-        ua = self._ua
-        try:
-            res = await self._client.read_attributes(self._read_nodes)
-        except (TimeoutError, ua.UaError) as exc:  # first: TimeoutError is an OSError
-            raise PlantIOError(f"read: {type(exc).__name__}: {exc}") from None
-        except (OSError, EOFError) as exc:
-            raise PlantIOError(f"read: {type(exc).__name__}: {exc}", lost=True) from None
-        values: dict[str, Any] = {}
-        for (name, tag), dv in zip(self._read_tags, res, strict=True):
-            if dv.StatusCode is not None and not dv.StatusCode.is_good():
-                if name == "pv":
-                    raise PlantIOError(f"read {tag.node}: status {dv.StatusCode.name}")
-                continue
-            v = dv.Value.Value if dv.Value is not None else None
-            if name == "watchdog":
-                values[name] = bool(v)
-            elif isinstance(v, int | float) and not isinstance(v, bool):
-                values[name] = to_engineering(float(v), tag.scale, tag.offset)
-            elif name == "pv":
-                raise PlantIOError(f"read {tag.node}: not a number: {v!r}")
-        return PlantSample(values["pv"], values.get("y_true"), values.get("watchdog"),
-                           values.get("readback"))
-
-    async def write(self, cv: float) -> None:
-        """One Write service call of the output."""
-        if self._client is None:
-            raise PlantIOError("not connected", lost=True)
-        ua = self._ua
-        tag = self.tags.cv
-        raw: float | int = to_raw(cv, tag.scale, tag.offset)
-        if tag.type not in ("Double", "Float"):
-            raw = round(raw)
-        try:
-            await self._client.write_values(
-                [self._cv_node], [ua.DataValue(ua.Variant(raw, self._cv_type))])
-        except (TimeoutError, ua.UaError) as exc:  # first: TimeoutError is an OSError
-            raise PlantIOError(f"write: {type(exc).__name__}: {exc}") from None
-        except (OSError, EOFError) as exc:
-            raise PlantIOError(f"write: {type(exc).__name__}: {exc}", lost=True) from None
-
-    async def close(self) -> None:
-        """Disconnect (bounded)."""
-        client, self._client = self._client, None
-        if client is not None:
-            await self._drop(client)
+def sub_table(t: TableReader, key: str) -> TableReader | None:
+    """An optional sub-table of a tag map."""
+    return t.table(key) if t.has(key) else None
 
 
-# -- Modbus TCP --------------------------------------------------------------------------------
-class ModbusIO:
-    """A Modbus TCP server (pymodbus client; no retries, no own reconnect)."""
+async def bounded(make: Callable[[], Awaitable[T]], timeout: float) -> T:
+    """Await ``make()`` for at most ``timeout`` seconds of the plant's time (module docstring).
 
-    def __init__(self, host: str, port: int, tags: ModbusTags, timeout: float) -> None:
-        try:
-            import pymodbus  # noqa: F401
-        except ImportError as e:
-            raise MissingDependency("pip install 'gluedose[modbus]'") from e
-        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
-        self.host, self.port = host, port
-        self.tags = tags
-        self.timeout = timeout
-        self.description = f"Modbus TCP {host}:{port} device {tags.device_id}"
-        self._client: Any = None
-        # one request for PV and the diagnostics when they share a table and are close
-        reads = [t for t in (tags.pv, tags.y_true, tags.watchdog, tags.readback)
-                 if t is not None]
-        lo = min(t.address for t in reads)
-        hi = max(t.address + t.count for t in reads)
-        self._block = (lo, hi - lo) if (all(t.table == tags.pv.table for t in reads)
-                                         and hi - lo <= 32) else None
-
-    async def connect(self, timeout: float) -> None:
-        """Open the TCP connection."""
-        from pymodbus.client import AsyncModbusTcpClient
-
-        client = AsyncModbusTcpClient(self.host, port=self.port, timeout=max(timeout, 0.05),
-                                      retries=0, reconnect_delay=0, reconnect_delay_max=0)
-        try:
-            ok = await asyncio.wait_for(client.connect(), timeout)
-        except OSError as exc:  # refused, reset, timed out (TimeoutError is an OSError)
-            client.close()
-            raise PlantIOError(f"connect {self.host}:{self.port}: {exc!r}", lost=True) from None
-        if not ok:
-            client.close()
-            raise PlantIOError(f"connect {self.host}:{self.port}: refused or timed out",
-                               lost=True)
-        self._client = client
-        # the device must answer every register of the tag map: an illegal address (exception
-        # code 2) is a configuration error, anything else a failed connect
-        from pymodbus.exceptions import ModbusException
-
-        t = self.tags
-        for name, tag in (("pv", t.pv), ("cv", t.cv), ("y_true", t.y_true),
-                          ("watchdog", t.watchdog), ("readback", t.readback)):
-            if tag is None:
-                continue
-            fn = client.read_input_registers if tag.table == "input" else \
-                client.read_holding_registers
-            try:
-                rr = await asyncio.wait_for(fn(tag.address, count=tag.count,
-                                               device_id=t.device_id), timeout)
-            except (OSError, ModbusException) as exc:
-                await self.close()
-                raise PlantIOError(f"connect {self.host}:{self.port}: {exc!r}",
-                                   lost=True) from None
-            if rr.isError() and getattr(rr, "exception_code", None) == 2:
-                await self.close()
-                raise ConfigError(f"Modbus tag map: {self.host}:{self.port} device "
-                                  f"{t.device_id} has no {tag.table} register {tag.address} "
-                                  f"({name}, {tag.count} registers)")
-        # connected: from now on pymodbus gives up on a request after the I/O timeout itself
-        # (one timeout governs its connect and its requests: pymodbus 3.16's transaction
-        # manager keeps its own copy of the parameters), so no late reply is left pending
-        client.ctx.comm_params.timeout_connect = self.timeout
-
-    async def _registers(self, table: str, address: int, count: int) -> list[int]:
-        from pymodbus.exceptions import ModbusException
-
-        c = self._client
-        if c is None or not c.connected:
-            raise PlantIOError("not connected", lost=True)
-        fn = c.read_holding_registers if table == "holding" else c.read_input_registers
-        try:
-            rr = await fn(address, count=count, device_id=self.tags.device_id)
-        except (TimeoutError, ModbusException) as exc:  # first: TimeoutError is an OSError
-            raise PlantIOError(f"read {table} {address}: {exc!r}",
-                               lost=not c.connected) from None
-        except OSError as exc:
-            raise PlantIOError(f"read {table} {address}: {exc!r}", lost=True) from None
-        if rr.isError():
-            raise PlantIOError(f"read {table} {address}: {rr}")
-        return list(rr.registers)
-
-    async def read(self) -> PlantSample:
-        """PV (+ diagnostics) in one request when the map allows it."""
-        tags = self.tags
-
-        async def value(tag: ModbusTag, block: tuple[int, list[int]] | None) -> float:
-            if block is not None:
-                o = tag.address - block[0]
-                return decode_registers(block[1][o:o + tag.count], tag)
-            regs = await self._registers(tag.table, tag.address, tag.count)
-            return decode_registers(regs, tag)
-
-        blk = None
-        if self._block is not None:
-            blk = (self._block[0], await self._registers(tags.pv.table, *self._block))
-        pv = await value(tags.pv, blk)
-        y_true = None if tags.y_true is None else await value(tags.y_true, blk)
-        wd = None if tags.watchdog is None else bool(await value(tags.watchdog, blk))
-        rb = None if tags.readback is None else await value(tags.readback, blk)
-        return PlantSample(pv, y_true, wd, rb)
-
-    async def write(self, cv: float) -> None:
-        """Write the output registers (function 16)."""
-        from pymodbus.exceptions import ModbusException
-
-        c = self._client
-        if c is None or not c.connected:
-            raise PlantIOError("not connected", lost=True)
-        try:
-            regs = encode_registers(cv, self.tags.cv)
-        except ValueError as exc:
-            raise PlantIOError(f"write: {exc}") from None
-        try:
-            rr = await c.write_registers(self.tags.cv.address, regs,
-                                         device_id=self.tags.device_id)
-        except (TimeoutError, ModbusException) as exc:  # first: TimeoutError is an OSError
-            raise PlantIOError(f"write: {exc!r}", lost=not c.connected) from None
-        except OSError as exc:
-            raise PlantIOError(f"write: {exc!r}", lost=True) from None
-        if rr.isError():
-            raise PlantIOError(f"write: {rr}")
-
-    async def close(self) -> None:
-        """Close the connection."""
-        c, self._client = self._client, None
-        if c is not None:
-            c.close()
+    Raises TimeoutError when the plant did not answer in time; a timer that fired late by more
+    than :data:`STALL_FACTOR`·timeout (this process was not running) grants the lost time once.
+    """
+    loop = asyncio.get_running_loop()
+    task = asyncio.ensure_future(make())
+    t0 = loop.time()
+    done, _ = await asyncio.wait({task}, timeout=timeout)
+    if not done:
+        await asyncio.sleep(0)  # let a reply that arrived during a stall be processed
+        await asyncio.sleep(0)
+        stalled = loop.time() - t0 - timeout
+        if not task.done() and stalled > STALL_FACTOR * timeout:
+            await asyncio.wait({task}, timeout=min(stalled, 10 * timeout))
+    if task.done():
+        return task.result()
+    task.cancel()
+    with contextlib.suppress(asyncio.CancelledError, Exception):
+        await task
+    raise TimeoutError(f"no answer in {timeout * 1e3:.1f} ms")
 
 
-# -- the link supervisor -----------------------------------------------------------------------
 class Link:
     """Bounded calls and one reconnect policy around an adapter (module docstring).
 
@@ -365,10 +133,10 @@ class Link:
     io : PlantIO
         The adapter.
     timeout : float or None
-        Bound of each read and each write [s] (shorter than the period); None only for the
-        in-process twin of a lockstep run, whose calls never wait.
+        Bound of each read and each write [s]; None only for the in-process twin of a
+        lockstep run, whose calls never wait.
     connect_timeout : float
-        Bound of each connection attempt [s].
+        Bound of each reconnection attempt [s].
     backoff_min, backoff_max : float
         Reconnect backoff [s]: doubles from min to max (max ≤ 0.5 s).
     drop_after : int
@@ -389,22 +157,45 @@ class Link:
         self._failures = 0
         self.connected = False
         self.reconnects = 0
+        self.attempts = 0  # reconnection attempts since the last loss (tests, the summary)
         self.events: list[Event] = []
         self._wake = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
         self._lost_at: float | None = None
         self._closing = False
+        self.failed_reads = 0
+        self.failed_writes = 0
+        self.loss = ""  # why the link was last lost
 
-    async def start(self, first_connect_timeout: float) -> bool:
-        """Try to connect once (bounded), then leave the supervisor running."""
-        try:
-            await self.io.connect(min(first_connect_timeout, self.connect_timeout * 10))
-            self.connected = True
-        except PlantIOError as exc:
-            log.warning("%s: %s; retrying in the background", self.io.description, exc)
-            self._lost("first connect failed")
+    async def start(self, deadline_s: float,
+                    waiting: Callable[[float, str], None] | None = None) -> None:
+        """Connect within ``deadline_s`` seconds (retrying), then run the supervisor.
+
+        ``waiting(seconds_left, last_error)`` is called about once a second while the plant
+        does not answer. Raises ConfigError (one line naming the address) if it never does.
+        """
+        loop = asyncio.get_running_loop()
+        end = loop.time() + deadline_s
+        last, told = "", loop.time()
+        delay = self.backoff_min
+        while True:
+            left = end - loop.time()
+            try:
+                await self.io.connect(max(min(left, max(self.connect_timeout, 2.0)), 0.05))
+                break
+            except PlantIOError as exc:
+                last = str(exc)
+            left = end - loop.time()
+            if left <= 0:
+                raise ConfigError(f"the plant at {self.io.description} did not answer within "
+                                  f"{deadline_s:g} s (--connect-timeout): {last}")
+            if waiting is not None and loop.time() - told >= 1.0:
+                waiting(left, last)
+                told = loop.time()
+            await asyncio.sleep(min(delay, left))
+            delay = min(2 * delay, 0.5)
+        self.connected = True
         self._task = asyncio.ensure_future(self._supervise())
-        return self.connected
 
     def _failed(self, why: str, lost: bool) -> None:
         self._failures += 1
@@ -412,9 +203,10 @@ class Link:
             self._lost(why if lost else f"{self._failures} failed calls in a row: {why}")
 
     def _lost(self, why: str) -> None:
-        if self.connected or self._lost_at is None:
+        if self.connected:  # the runtime raises the loop's ``link`` alarm with this text
             self._lost_at = time.monotonic()
-            self.events.append(Event("alarm", f"link to {self.io.description} lost: {why}"))
+            self.loss = f"link to {self.io.description} lost: {why}"
+            log.info(self.loss)
         self.connected = False
         self._wake.set()
 
@@ -426,14 +218,14 @@ class Link:
                 continue
             await self.io.close()
             delay = self.backoff_min
-            attempts = 0
+            self.attempts = 0
             while not self.connected and not self._closing:
-                attempts += 1
+                self.attempts += 1
                 try:
                     await self.io.connect(self.connect_timeout)
                 except (PlantIOError, ConfigError) as exc:  # a changed PLC program: keep trying
                     log.log(logging.ERROR if isinstance(exc, ConfigError) else logging.DEBUG,
-                            "reconnect attempt %d: %s", attempts, exc)
+                            "reconnect attempt %d: %s", self.attempts, exc)
                     await asyncio.sleep(delay)
                     delay = min(2 * delay, self.backoff_max)
                     continue
@@ -443,22 +235,24 @@ class Link:
                 down = time.monotonic() - (self._lost_at or time.monotonic())
                 self._lost_at = None
                 text = f"link to {self.io.description} back after {down:.2f} s " \
-                       f"({attempts} attempt{'s' if attempts > 1 else ''})"
+                       f"({self.attempts} attempt{'s' if self.attempts > 1 else ''})"
                 log.info(text)
                 self.events.append(Event("reconnect", text))
 
     async def read(self, timeout: float | None = None) -> tuple[Reading, PlantSample | None]:
         """Read, bounded by ``timeout`` (default: the link's); a failure is ok False."""
         if not self.connected:
+            self.failed_reads += 1
             return Reading(None, False, "not connected"), None
         bound = self.timeout if timeout is None else timeout
         try:
-            s = await (self.io.read() if bound is None
-                       else asyncio.wait_for(self.io.read(), bound))
-        except TimeoutError:
-            self._failed(f"read timed out after {bound * 1e3:.1f} ms", False)  # type: ignore[operator]
+            s = await (self.io.read() if bound is None else bounded(self.io.read, bound))
+        except TimeoutError as exc:
+            self.failed_reads += 1
+            self._failed(f"read: {exc}", False)
             return Reading(None, False, "timeout"), None
         except PlantIOError as exc:
+            self.failed_reads += 1
             self._failed(str(exc), exc.lost)
             return Reading(None, False, str(exc)), None
         self._failures = 0
@@ -467,15 +261,18 @@ class Link:
     async def write(self, cv: float, timeout: float | None = None) -> bool:
         """Write, bounded by ``timeout`` (default: the link's); False when it failed."""
         if not self.connected:
+            self.failed_writes += 1
             return False
         bound = self.timeout if timeout is None else timeout
         try:
             await (self.io.write(cv) if bound is None
-                   else asyncio.wait_for(self.io.write(cv), bound))
-        except TimeoutError:
-            self._failed(f"write timed out after {bound * 1e3:.1f} ms", False)  # type: ignore[operator]
+                   else bounded(lambda: self.io.write(cv), bound))
+        except TimeoutError as exc:
+            self.failed_writes += 1
+            self._failed(f"write: {exc}", False)
             return False
         except PlantIOError as exc:
+            self.failed_writes += 1
             self._failed(str(exc), exc.lost)
             return False
         return True

@@ -1,274 +1,122 @@
 """``gluedose run``: one loop against a plant, at a fixed period, until the end or a signal.
 
-The shells around the pure core (shared/STYLE.md B.8): the scheduler calls :meth:`LoopRun.cycle`
-once per period — read (bounded) → :meth:`LoopBlock.step` → write (bounded) →
-:meth:`LoopBlock.finish` → historian — and nothing else touches the loop. The clock decides
-the rest: :class:`RealtimeClock` against a PLC or the twin over OPC UA/Modbus, or
-:class:`LockstepClock` against the embedded twin called in-process (the same cycle, block and
-loop step: this is what makes a lockstep run equal ``gluedose simulate``).
+The shells around the pure core: the plant (the embedded twin in a child process of its own
+and reached over OPC UA like a PLC, a PLC over any protocol of
+:mod:`~gluedose.runtime._adapters`, or the twin in-process for ``--clock lockstep``), the link
+(:class:`~gluedose.runtime._plantio.Link`), the historian, the scheduler, and
+:class:`~gluedose.runtime._loop_run.LoopRun`'s cycle — the loop block and loop step inside are
+the simulations' own (this is what makes a lockstep run equal ``gluedose simulate``).
 
-On stop (end of ``--duration``, SIGINT, SIGTERM): the safe output is written, the historian is
-closed, and DIR/summary.json and DIR/plot.png are written (DIR/twin.json too for the embedded
-twin).
+Start: the plant must answer within ``--connect-timeout`` (default 10 s; the wait is shown) or
+the run exits with status 2 and one line naming the address. The hot path is warmed up (one
+read and one write of the safe value the plant rests at), the control thread raises its
+priority (:mod:`~gluedose.runtime._priority`, said at start and in the summary), then the
+first cycle runs. Stop (end of ``--duration``, SIGINT, SIGTERM, an error): the safe output is
+written, retried for up to :data:`SAFE_RETRY_S` and confirmed by the readback where the plant
+serves one, and the result is logged; the historian is closed; DIR/summary.json and DIR/plot.png
+are written (DIR/twin.json by the twin).
 
-Scoring (summary.json ``metrics``): the simulate fields that apply, by the same
-:func:`gluedose.metrics.compute_metrics`, against the scenario's clean reference. The output
-scored is the twin's true (noise-free) output when the plant serves it (the embedded twin and
-``gluedose twin`` do, tag ``y_true``), as ``simulate`` scores its true output; otherwise the PV
-(a failed read holds the last PV). No clean servo run exists for a real plant, so ``verdict`` is
-judged on the run itself (``simulate`` judges settling on its servo run).
+Scoring (summary.json ``metrics``): :func:`gluedose.metrics.metrics_record` of the run's
+measures (streamed, :mod:`~gluedose.runtime._loop_run`) — in lockstep against the same clean
+servo run ``simulate`` makes, so a lockstep run and ``simulate`` give the same record (verdict,
+itae, overshoot, settling); in realtime a real plant has no servo run, so the verdict is judged
+on the run itself and overshoot and settling time are null.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import gc
 import logging
-import math
 import signal
-import threading
+import sys
 import time
-from array import array
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from gluedose._io import prepare_out_dir, write_json
-from gluedose.blocks._loop import Commands, Event, LoopBlock
-from gluedose.blocks._status import BIT_NAMES
-from gluedose.runtime._config import IO_BUDGET, RunSettings, parse_plant
-from gluedose.runtime._core import Actuator, LoopStep, runtime_controller
+from gluedose.errors import ConfigError
+from gluedose.metrics import metrics_record
+from gluedose.runtime._adapters import ADAPTERS, parse_plant
+from gluedose.runtime._config import RunSettings
 from gluedose.runtime._historian import Historian
-from gluedose.runtime._plantio import DirectTwinIO, Link, ModbusIO, OpcuaIO, PlantIO
-from gluedose.runtime._scheduler import (
-    CycleTiming,
-    FixedRateScheduler,
-    LockstepClock,
-    RealtimeClock,
-)
+from gluedose.runtime._io_twin import DirectTwinIO
+from gluedose.runtime._loop_run import CommandInbox, LoopRun
+from gluedose.runtime._plantio import Link, PlantIO
+from gluedose.runtime._priority import normal_priority, raise_priority
+from gluedose.runtime._run_plot import plot_run
+from gluedose.runtime._scheduler import FixedRateScheduler, LockstepClock, RealtimeClock
 from gluedose.runtime._twin import Twin
-from gluedose.runtime._twin_server import EmbeddedTwin, TwinServer, free_port
-from gluedose.simulation import SimulationResult, scenario_signals
+from gluedose.runtime._twin_process import STARTUP_S, TwinProcess
 
 log = logging.getLogger(__name__)
 
-METRIC_FIELDS = ("iae", "ise", "tv_u", "saturation_fraction", "late_error", "verdict")
-_TICKS_PER_S = 1_000_000
+__all__ = ["CommandInbox", "LoopRun", "run", "run_async"]
+
+SAFE_RETRY_S = 1.0  # [s] the safe output is retried this long at stop
+METRIC_FIELDS = ("iae", "ise", "itae", "tv_u", "saturation_fraction", "late_error", "verdict")
 
 
-class CommandInbox:
-    """Operator commands for the loops, posted from any thread, taken once per period.
-
-    The hook for the runtime's OPC UA server and the HMI (later issues): they ``post``; the
-    cycle ``take``s what arrived since the last period (the latest value of each field wins,
-    acknowledgements accumulate).
-    """
-
-    def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._pending: dict[str, Commands] = {}
-
-    def post(self, loop: str, cmd: Commands) -> None:
-        """Queue ``cmd`` for ``loop``."""
-        with self._lock:
-            old = self._pending.get(loop)
-            if old is not None:
-                cmd = Commands(
-                    mode=cmd.mode if cmd.mode is not None else old.mode,
-                    manual_value=cmd.manual_value if cmd.manual_value is not None
-                    else old.manual_value,
-                    setpoint=cmd.setpoint if cmd.setpoint is not None else old.setpoint,
-                    ack=cmd.ack or old.ack, source=cmd.source)
-            self._pending[loop] = cmd
-
-    def take(self, loop: str) -> Commands | None:
-        """What arrived for ``loop`` since the last call (None: nothing)."""
-        if not self._pending:
-            return None
-        with self._lock:
-            return self._pending.pop(loop, None)
+def _say(text: str) -> None:
+    """A line for the person at the terminal (stderr; the summary line goes to stdout)."""
+    print(f"gluedose run: {text}", file=sys.stderr, flush=True)
 
 
-@dataclass(slots=True)
-class RunLog:
-    """The per-period values the summary and the plot need (kept in memory as doubles)."""
-
-    sp: array[float] = field(default_factory=lambda: array("d"))
-    r_clean: array[float] = field(default_factory=lambda: array("d"))
-    y: array[float] = field(default_factory=lambda: array("d"))
-    cv: array[float] = field(default_factory=lambda: array("d"))
-    cv_applied: array[float] = field(default_factory=lambda: array("d"))
-    d: array[float] = field(default_factory=lambda: array("d"))
-    status: array[int] = field(default_factory=lambda: array("q"))
-    late: array[float] = field(default_factory=lambda: array("d"))
+def _plant_io(s: RunSettings, twin_url: str | None) -> PlantIO:
+    if twin_url is not None:
+        a = ADAPTERS["opc.tcp"]
+        return a.make(twin_url, "127.0.0.1", 0, s.tags[a.table], s.io_timeout)
+    scheme, host, port = parse_plant(s.plant)
+    a = ADAPTERS[scheme]
+    return a.make(s.plant, host, port, s.tags[a.table], s.io_timeout)
 
 
-class LoopRun:
-    """One loop of a run: profile, block, link, historian and the per-period cycle.
+def _metrics(loop: LoopRun, s: RunSettings) -> tuple[dict[str, Any], bool]:
+    """The summary's metrics record and whether its level measures are exact."""
+    m = loop.measures()
+    servo = None
+    if s.clock == "lockstep" and m.n >= 2:
+        from gluedose.simulation import simulate
 
-    Parameters
-    ----------
-    settings : RunSettings
-        The validated run.
-    link : Link
-        The plant link (already started).
-    historian : Historian
-        Where each period goes.
-    inbox : CommandInbox
-        Operator commands.
-    """
-
-    def __init__(self, settings: RunSettings, link: Link, historian: Historian,
-                 inbox: CommandInbox) -> None:
-        s = settings
-        sc = s.scenario
-        self.settings = s
-        self.name = s.loop.name
-        self.link = link
-        self.historian = historian
-        self.inbox = inbox
-        self.controller = runtime_controller(sc, s.kind, s.params, s.period)
-        self.actuator = Actuator.from_scenario(sc, s.period)
-        self.block = LoopBlock(s.loop, LoopStep(self.controller, self.actuator, 0.0))
-        sig = scenario_signals(sc)
-        self._r = sig.r.tolist()
-        self._r_clean = sig.r_clean.tolist()
-        self._d = sig.d.tolist()
-        self._n = len(self._r)
-        self._p_ticks = round(s.period * _TICKS_PER_S)
-        self._dt_ticks = round(sc.run.dt * _TICKS_PER_S)
-        self.log = RunLog()
-        self.mode_changes = 0
-        wall_period = s.period / s.speed
-        self._budget = None if s.clock == "lockstep" else IO_BUDGET * wall_period
-        self._io_timeout = s.io_timeout
-        self._now = time.monotonic  # the realtime clock's time base
-        self._y_last = 0.0
-        self._watchdog: bool | None = None
-        self._operator_sp = False
-
-    async def warm_up(self) -> None:
-        """Compile and touch the hot path before the first deadline (no state is kept).
-
-        The first update of a kind loads its compiled kernel and the first request of a client
-        allocates its buffers: done in the first period, that costs an overrun.
-        """
-        self.controller.update(0.0, 0.0)
-        self.controller.track(0.0)
-        self.controller.reset()
-        self.actuator.limit(0.0, 0.0)
-        if self.settings.clock == "realtime":
-            await self.link.read()  # the value is discarded; the plant is only read
-        # everything allocated so far (numba, scipy, asyncua) out of the collector's reach:
-        # a full pass over it would stall a cycle by tens of ms
-        gc.collect()
-        gc.freeze()
-
-    def profile_index(self, k: int) -> int:
-        """Scenario sample of period k (the scenario repeats when a run outlasts it)."""
-        return ((k * self._p_ticks) // self._dt_ticks) % self._n
-
-    async def cycle(self, tm: CycleTiming) -> None:
-        """One period: read → block → write → historian (never blocks: the I/O is bounded)."""
-        link, block = self.link, self.block
-        budget = self._budget
-        if budget is None:  # lockstep: the in-process twin never waits
-            reading, sample = await link.read()
-        else:  # each call bounded by its timeout and both by the cycle's I/O budget
-            reading, sample = await link.read(min(self._io_timeout, tm.start + budget
-                                                  - self._now()))
-        cmd = self.inbox.take(self.name)
-        j = self.profile_index(tm.k)
-        out = block.step(reading, self._r[j], cmd if cmd is not None else Commands(),
-                         overrun=tm.overrun)
-        if budget is None:
-            ok = await link.write(out.cv_applied)
-        else:
-            ok = await link.write(out.cv_applied, max(0.1 * self._io_timeout, min(
-                self._io_timeout, tm.start + budget - self._now())))
-        out = block.finish(out, ok)
-        events: list[Event] = out.events
-        events.extend(link.drain_events())
-        if sample is not None and sample.watchdog is not None and \
-                sample.watchdog != self._watchdog:
-            if sample.watchdog:
-                events.append(Event("watchdog", "the plant's watchdog tripped: pump at its safe "
-                                    "value"))
-            elif self._watchdog is not None:
-                events.append(Event("watchdog", "the plant's watchdog cleared"))
-            self._watchdog = sample.watchdog
-        if cmd is not None and cmd.setpoint is not None:
-            self._operator_sp = True
-        late_ms = tm.late * 1e3
-        t = tm.k * self.settings.period
-        self.historian.period(self.name, tm.k, t, out.sp, out.pv, out.pv_raw, out.cv,
-                              out.cv_applied, out.mode, out.status, late_ms,
-                              [(e.kind, e.text) for e in events])
-        self.mode_changes += sum(1 for e in events if e.kind == "mode")
-        if sample is not None and sample.y_true is not None and math.isfinite(sample.y_true):
-            y = sample.y_true
-        elif out.pv is not None:
-            y = out.pv
-        else:
-            y = self._y_last
-        self._y_last = y
-        lg = self.log
-        lg.sp.append(out.sp)
-        lg.r_clean.append(out.sp if self._operator_sp else self._r_clean[j])
-        lg.y.append(y)
-        lg.cv.append(out.cv if math.isfinite(out.cv) else out.cv_applied)
-        lg.cv_applied.append(out.cv_applied)
-        lg.d.append(self._d[j])
-        lg.status.append(out.status)
-        lg.late.append(late_ms)
-
-    def result(self) -> SimulationResult:
-        """The run as a SimulationResult (for the metrics code and the plot)."""
-        s, lg = self.settings, self.log
-        n = len(lg.sp)
-        sc = s.scenario
-        return SimulationResult(
-            t=np.arange(n) * s.period, r=np.asarray(lg.sp), r_clean=np.asarray(lg.r_clean),
-            y=np.asarray(lg.y), y_meas=np.asarray(lg.y), u=np.asarray(lg.cv),
-            u_applied=np.asarray(lg.cv_applied), d=np.asarray(lg.d), kind=self.controller.kind,
-            parameters=dict(self.controller.parameters), u_min=sc.actuator.u_min,
-            u_max=sc.actuator.u_max, dead_time=sc.simulated_model.dead_time,
-            scenario_name=sc.name, dt=s.period, steps_planned=s.cycles or n)
+        sc = s.scenario if s.period == s.scenario.run.dt else \
+            s.scenario.override("run.dt", s.period)
+        servo = simulate(sc, s.kind, loop.params, servo=True)
+    rec = metrics_record(m, diverged_at=None, servo=servo, iae_bound=m.iae_lower_bound,
+                         parameters=loop.controller.parameters)
+    if s.clock != "lockstep":
+        rec = {k: rec[k] for k in METRIC_FIELDS}
+    return rec, m.exact
 
 
-def _percentiles(values: array[float]) -> dict[str, float | None]:
-    if not values:
-        return {"p50": None, "p99": None, "max": None}
-    v = np.asarray(values)
-    return {"p50": float(np.percentile(v, 50)), "p99": float(np.percentile(v, 99)),
-            "max": float(np.max(v))}
+def summarise(loop: LoopRun, scheduler: FixedRateScheduler, s: RunSettings, *, wall_s: float,
+              cpu_s: float, priority: str) -> dict[str, Any]:
+    """The summary.json record (contract fields first, then the run's facts)."""
+    metrics, exact = _metrics(loop, s)
+    lat = scheduler.stats.lateness
 
-
-def summarise(loop: LoopRun, scheduler: FixedRateScheduler, *, wall_s: float, cpu_s: float,
-              y_source: str) -> dict[str, Any]:
-    """The summary.json record of DESIGN.md §6 (plus run facts)."""
-    from gluedose.metrics import compute_metrics
-
-    lg = loop.log
-    status = np.asarray(lg.status, dtype=np.int64)
-    metrics: dict[str, Any] = dict.fromkeys(METRIC_FIELDS)
-    if len(lg.sp) >= 2:
-        m = compute_metrics(loop.result())
-        metrics = {k: m[k] for k in METRIC_FIELDS}
-    s = loop.settings
+    def ms(v: float | None) -> float | None:
+        return None if v is None else v * 1e3
     return {
-        "samples": len(lg.sp),
+        "samples": loop.rows,
         "overruns": scheduler.stats.overruns,
-        "lateness_ms": _percentiles(lg.late),
+        "lateness_ms": {"p50": ms(lat.quantile(0.5)), "p99": ms(lat.quantile(0.99)),
+                        "max": ms(lat.max if lat.count else None)},
         "reconnects": loop.link.reconnects,
-        "status_samples": {name: int(np.count_nonzero(status & bit))
-                           for bit, name in BIT_NAMES.items()},
+        "status_samples": dict(loop.status_samples),
         "mode_changes": loop.mode_changes,
         "metrics": metrics,
+        "figures": {
+            "lateness_ms": f"p50 and p99 estimated within {100 * lat.accuracy:g} % "
+                           "(a quantile sketch); max exact",
+            "metrics": "exact" if exact else "level measures (late_error, verdict) estimated: "
+                       "a level's staircase was thinned",
+        },
+        "skipped_periods": scheduler.stats.skipped,
+        "late_samples": loop.block.late_samples,
+        "failed_reads": loop.link.failed_reads,
+        "failed_writes": loop.link.failed_writes,
+        "priority": priority,
         "run": loop.historian.run,
         "loop": loop.name,
         "scenario": s.scenario.name,
@@ -278,7 +126,7 @@ def summarise(loop: LoopRun, scheduler: FixedRateScheduler, *, wall_s: float, cp
         "period": s.period,
         "speed": s.speed,
         "io_timeout_ms": s.io_timeout * 1e3,
-        "scored_output": y_source,
+        "scored_output": "y_true (the twin's true output)" if loop.y_true_served else "pv",
         "wall_s": wall_s,
         "cpu_s": cpu_s,
         "cpu_percent": 100.0 * cpu_s / wall_s if wall_s > 0 else None,
@@ -287,103 +135,193 @@ def summarise(loop: LoopRun, scheduler: FixedRateScheduler, *, wall_s: float, cp
     }
 
 
-def _plant_io(s: RunSettings, twin_url: str | None) -> PlantIO:
-    timeout = s.io_timeout
-    if twin_url is not None:
-        return OpcuaIO(twin_url, s.opcua, timeout)
-    scheme, host, port = parse_plant(s.plant)
-    if scheme == "opc.tcp":
-        return OpcuaIO(s.plant, s.opcua, timeout)
-    return ModbusIO(host, port, s.modbus, timeout)
+class _Plant:
+    """The plant of a run and how to reach it (the twin process, the in-process twin, a PLC)."""
+
+    def __init__(self, s: RunSettings, no_disturbance: bool) -> None:
+        self.twin: Twin | None = None
+        self.process: TwinProcess | None = None
+        if s.plant == "twin" and s.clock == "lockstep":
+            sc = s.scenario.override("disturbance", {}) if no_disturbance else s.scenario
+            self.twin = Twin(sc, s.faults, lockstep=True, u_safe=s.loop.u_safe)
+            self.io: PlantIO = DirectTwinIO(self.twin)
+        elif s.plant == "twin":
+            self.process = TwinProcess(s, no_disturbance=no_disturbance)
+            self.io = _plant_io(s, self.process.url)
+        else:
+            self.io = _plant_io(s, None)
+        self.where = self.process.url if self.process is not None else s.plant
+
+    def start(self) -> None:
+        if self.process is not None:
+            self.process.start()
+
+    def stop(self) -> None:
+        if self.process is not None:
+            self.process.stop()
 
 
-async def run_async(s: RunSettings, stop: asyncio.Event,
-                    inbox: CommandInbox | None = None,
-                    on_ready: Callable[[LoopRun], None] | None = None) -> dict[str, Any]:
-    """Run the loop of ``s`` until its cycles ran or ``stop`` is set; return the summary."""
+async def _connect(link: Link, plant: _Plant, s: RunSettings, stop: asyncio.Event,
+                   announce: bool) -> bool:
+    """The plant must answer within ``--connect-timeout``; False if stopped meanwhile."""
+    if plant.process is not None:  # our own child first: it may take a while on a busy machine
+        aloop = asyncio.get_running_loop()
+        end, told = aloop.time() + STARTUP_S, aloop.time()
+        while not plant.process.ready():
+            if stop.is_set():
+                return False
+            if aloop.time() > end:
+                raise ConfigError(f"the embedded twin did not start within {STARTUP_S:g} s")
+            if announce and aloop.time() - told >= 2.0:
+                _say("starting the embedded twin (a PLC of its own, in its own process)")
+                told = aloop.time()
+            await asyncio.sleep(0.05)
+
+    def waiting(left: float, error: str) -> None:
+        if plant.process is not None:
+            plant.process.check()
+        if announce:
+            _say(f"waiting for the plant at {plant.where} ({left:.0f} s left)")
+
+    start = asyncio.ensure_future(link.start(s.connect_timeout if s.clock == "realtime"
+                                             else 1.0, waiting))
+    stopped = asyncio.ensure_future(stop.wait())
+    done, _ = await asyncio.wait({start, stopped}, return_when=asyncio.FIRST_COMPLETED)
+    stopped.cancel()
+    if start in done:
+        start.result()  # a ConfigError (no answer) propagates
+        return True
+    start.cancel()
+    with contextlib.suppress(asyncio.CancelledError, Exception):
+        await start
+    return False
+
+
+async def run_async(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox | None = None,
+                    on_ready: Callable[[LoopRun], None] | None = None, *,
+                    no_disturbance: bool = False, announce: bool = False) -> dict[str, Any]:
+    """Run the loop of ``s`` until its periods ran or ``stop`` is set; return the summary.
+
+    ``announce``: say on stderr what the run is doing while it starts (the CLI).
+    """
     out = prepare_out_dir(s.out)
     inbox = inbox or CommandInbox()
-    twin: Twin | None = None
-    embedded: EmbeddedTwin | None = None
-    twin_url: str | None = None
-    if s.plant == "twin":
-        lockstep = s.clock == "lockstep"
-        twin = Twin(s.scenario, s.faults, watchdog=s.watchdog, speed=s.speed,
-                    lockstep=lockstep, u_safe=s.loop.u_safe)
-        if not lockstep:
-            port = free_port()
-            embedded = EmbeddedTwin(TwinServer(twin, opcua=("127.0.0.1", port)))
-            embedded.start()
-            twin_url = f"opc.tcp://127.0.0.1:{port}/"
-    io: PlantIO = DirectTwinIO(twin) if (twin is not None and twin_url is None) \
-        else _plant_io(s, twin_url)
-    link = Link(io, timeout=s.io_timeout if s.clock == "realtime" else None,
+    plant = _Plant(s, no_disturbance)
+    plant.start()  # the twin's process starts while the controller is designed
+    try:
+        return await _run_started(s, stop, inbox, on_ready, plant, out, announce)
+    finally:
+        plant.stop()
+
+
+async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
+                       on_ready: Callable[[LoopRun], None] | None, plant: _Plant, out: Path,
+                       announce: bool) -> dict[str, Any]:
+    link = Link(plant.io, timeout=s.io_timeout if s.clock == "realtime" else None,
                 connect_timeout=s.io.connect_timeout, backoff_min=s.io.backoff_min,
                 backoff_max=s.io.backoff_max, drop_after=s.io.drop_after)
-    historian = Historian(out / "history.sqlite")
-    loop = LoopRun(s, link, historian, inbox)
-    clock = LockstepClock(twin.advance_to) if s.clock == "lockstep" and twin is not None \
-        else RealtimeClock()
+    if announce:
+        _say(f"designing {s.kind} for a period of {s.period:g} s")
+    loop = LoopRun(s, link, None, inbox)
+    clock = LockstepClock(plant.twin.advance_to) if plant.twin is not None else RealtimeClock()
     scheduler = FixedRateScheduler(s.period if s.clock == "lockstep" else s.period / s.speed,
                                    clock)
-    y_source = "pv"
-    safe_written = False
+    priority = "normal (lockstep: no timing to keep)"
+    safe = {"done": False}
 
     async def write_safe(why: str) -> None:
-        """The pump to its safe value (bounded), logged: on every way out of the loop."""
-        nonlocal safe_written
-        if safe_written:
+        """The pump to its safe value, retried and confirmed (module docstring), logged."""
+        if safe["done"]:
             return
-        safe_written = True
-        wrote = await link.write(s.loop.u_safe)  # False at once when the link is down
-        historian.event(loop.name, scheduler.stats.cycles * s.period, "mode",
-                        f"{loop.block.mode} -> inactive ({why}): safe output {s.loop.u_safe:g} "
-                        + ("written" if wrote else "NOT written (plant unreachable)"))
+        safe["done"] = True
+        u = s.loop.u_safe
+        aloop = asyncio.get_running_loop()
+        end = aloop.time() + SAFE_RETRY_S
+        attempts, wrote, confirmed = 0, False, None
+        tol = s.loop.readback_tolerance
+        while True:
+            attempts += 1
+            wrote = await link.write(u)
+            if wrote:
+                _, sample = await link.read()
+                rb = None if sample is None else sample.readback
+                confirmed = None if rb is None else abs(rb - u) <= max(tol, 1e-9)
+                if confirmed is not False:
+                    break
+            if aloop.time() >= end:
+                break
+            await asyncio.sleep(0.05)
+        state = ("written" + ("" if confirmed is None else ", confirmed by the readback")
+                 if wrote and confirmed is not False else
+                 "written but NOT confirmed by the readback" if wrote else
+                 "NOT written (plant unreachable)")
+        text = (f"{loop.block.mode} -> inactive ({why}): safe output {u:g} {state} after "
+                f"{attempts} attempt{'s' if attempts > 1 else ''}")
+        (log.info if wrote else log.error)(text)
+        loop.historian.event(loop.name, loop.block.t, "mode", text)
 
+    summary: dict[str, Any] | None = None
     try:
-        connected = await link.start(first_connect_timeout=5.0)
+        if announce and s.plant != "twin":
+            _say(f"connecting to {s.plant}")
+        if not await _connect(link, plant, s, stop, announce):
+            summary = {"samples": 0, "stopped": "before the plant answered", "wrote": []}
+            return summary
+        historian = loop.historian = Historian(out / "history.sqlite")
         historian.event(loop.name, 0.0, "mode",
-                        f"start: {loop.controller.kind} on {io.description}, period "
-                        f"{s.period:g} s, clock {s.clock}, mode {s.loop.initial_mode}"
-                        + ("" if connected else " (plant not reachable yet)"))
-        if twin is not None or s.opcua.y_true is not None or s.modbus.y_true is not None:
-            y_source = "y_true when served, else pv"
+                        f"start: {loop.controller.kind} on {link.io.description}, period "
+                        f"{s.period:g} s, clock {s.clock}, mode {s.loop.initial_mode}")
         await loop.warm_up()
         if on_ready is not None:
             on_ready(loop)
+        if s.clock == "realtime":
+            priority = raise_priority(s.priority)
+        if announce:
+            what = "until Ctrl-C" if s.cycles is None else f"{s.cycles * s.period:g} s"
+            _say(f"running {s.kind} on {link.io.description} ({s.scenario.name}), period "
+                 f"{s.period:g} s, priority {priority}, {what}: Ctrl-C to stop")
         wall0, cpu0 = time.monotonic(), time.process_time()
         try:
-            await scheduler.run(loop.cycle, cycles=s.cycles, stop=stop)
+            await scheduler.run(loop.cycle, skip=loop.skip, cycles=s.cycles, stop=stop)
         except BaseException:
             await write_safe("error")  # a crash of the loop still leaves the pump safe
             raise
+        finally:
+            normal_priority()
         wall_s, cpu_s = time.monotonic() - wall0, time.process_time() - cpu0
         await write_safe("stop")
-        summary = summarise(loop, scheduler, wall_s=wall_s, cpu_s=cpu_s, y_source=y_source)
+        summary = summarise(loop, scheduler, s, wall_s=wall_s, cpu_s=cpu_s, priority=priority)
     finally:
         await link.stop()
-        historian.close()
-        if embedded is not None:
-            embedded.stop()
-    summary["history"] = str(out / "history.sqlite")
-    write_json(out / "summary.json", summary)
-    if twin is not None:
-        write_json(out / "twin.json", twin.report())
-    _plot(loop, out / "plot.png")
+        if loop.historian is not None:
+            loop.historian.close()
+        plant.stop()  # before _finish: the twin writes twin.json when it stops
+        if summary is not None and loop.historian is not None:
+            _finish(summary, s, out, loop, plant)
     return summary
 
 
-def _plot(loop: LoopRun, path: Path) -> None:
-    from gluedose.report import plot_result, save
+def _finish(summary: dict[str, Any], s: RunSettings, out: Path, loop: LoopRun,
+            plant: _Plant) -> None:
+    """Write what the run leaves (summary, twin.json of the in-process twin, plot)."""
+    wrote = [out / "history.sqlite"]
+    summary["history"] = str(out / "history.sqlite")
+    if plant.twin is not None:
+        write_json(out / "twin.json", plant.twin.report())
+    if (out / "twin.json").exists() and s.plant == "twin":
+        wrote.append(out / "twin.json")
+    a = s.scenario.actuator
+    if loop.rows >= 2 and plot_run(out / "history.sqlite", loop.historian.run, loop.name,
+                                   loop.rows, f"gluedose run: {s.scenario.name}, "
+                                   f"{loop.controller.kind} ({s.clock})", out / "plot.png",
+                                   (a.u_min, a.u_max)):
+        wrote.append(out / "plot.png")
+    wrote.insert(1, out / "summary.json")
+    summary["wrote"] = [str(p) for p in wrote]
+    write_json(out / "summary.json", summary)
 
-    if len(loop.log.sp) < 2:
-        return
-    res = loop.result()
-    save(plot_result(res, f"gluedose run: {res.scenario_name}, {res.kind} "
-                          f"({loop.settings.clock})"), path)
 
-
-def run(s: RunSettings) -> dict[str, Any]:
+def run(s: RunSettings, *, announce: bool = False) -> dict[str, Any]:
     """Run until the end or SIGINT/SIGTERM (then: safe output, historian closed, summary)."""
 
     async def main() -> dict[str, Any]:
@@ -393,7 +331,7 @@ def run(s: RunSettings) -> dict[str, Any]:
             with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
                 aloop.add_signal_handler(sig, stop.set)
         try:
-            return await run_async(s, stop)
+            return await run_async(s, stop, announce=announce)
         finally:
             for sig in (signal.SIGINT, signal.SIGTERM):
                 with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):

@@ -17,15 +17,22 @@ so the test is recorded, watched and made safe like any run:
    (a ``[controller.model]`` table) and ``fit.png`` beside ``history.sqlite``.
 
 The program is an operator: it posts its commands to the run's command inbox, as the OPC UA
-server and the HMI will; it reads the PV the loop block validated.
+server and the HMI do; it reads the PV the loop block validated. Every
+:data:`PROGRESS_EVERY` seconds of the test it says where it is (the step, the time left, the
+PV). Ctrl-C (or SIGTERM) ends it like the end of the test: the pump goes back to U0 (the run's
+safe output), the data so far is kept, and identified if the step was taken and held long
+enough; the command exits with status 130.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import dataclasses
 import logging
 import math
+import signal
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -33,12 +40,14 @@ from gluedose.blocks._loop import Commands
 from gluedose.blocks._status import Status
 from gluedose.errors import ConfigError
 from gluedose.runtime._config import RunSettings
-from gluedose.runtime._runner import CommandInbox, LoopRun, run_async
+from gluedose.runtime._loop_run import CommandInbox, LoopRun
+from gluedose.runtime._runner import run_async
 
 log = logging.getLogger(__name__)
 
 DEFAULT_DURATION = 600.0
 DEFAULT_SETTLE_FRACTION = 0.1
+PROGRESS_EVERY = 10.0  # [s] of the test between two progress lines
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,8 +105,10 @@ def plan_step(s: RunSettings, du: float, *, u0: float = 0.0, settle: float | Non
 class StepProgram(CommandInbox):
     """The step test as an operator posting commands, one take() per period."""
 
-    def __init__(self, plan: StepPlan, period: float, stop: asyncio.Event) -> None:
+    def __init__(self, plan: StepPlan, period: float, stop: asyncio.Event,
+                 progress: Callable[[str], None] | None = None) -> None:
         super().__init__()
+        self.progress = progress
         self.plan = plan
         self.period = period
         self.stop = stop
@@ -114,17 +125,33 @@ class StepProgram(CommandInbox):
 
     def _pv_left_limits(self) -> str | None:
         loop = self.loop
-        if loop is None or not loop.log.status:
+        if loop is None or loop.last is None:
             return None
-        if loop.log.status[-1] & Status.PV_LIMIT:
+        if loop.last.status & Status.PV_LIMIT:
             cfg = loop.settings.loop
             return (f"the PV left its limits [{cfg.pv_min:g}, {cfg.pv_max:g}] at "
                     f"t = {self.k * self.period:g} s")
         return None
 
-    def take(self, loop: str) -> Commands | None:
-        """This period's command: manual at U0, the step, or the abort (module docstring)."""
+    def _say(self) -> None:
+        if self.progress is None or self.loop is None:
+            return
+        every = max(1, round(PROGRESS_EVERY / self.period))
+        if self.k % every:
+            return
+        t = self.k * self.period
+        last = self.loop.last
+        pv = "—" if last is None or last.pv is None else f"{last.pv:.4g}"
+        where = (f"aborted, back at {self.plan.u0:g}" if self.aborted_at is not None else
+                 f"at {self.plan.u0:g}, the step to {self.plan.u1:g} in "
+                 f"{self.plan.settle - t:.0f} s" if t < self.plan.settle else
+                 f"stepped to {self.plan.u1:g}")
+        self.progress(f"{where}; {self.plan.duration - t:.0f} s left; PV {pv}")
+
+    def take(self, loop: str) -> list[Commands]:
+        """This period's commands: manual at U0, the step, or the abort (module docstring)."""
         self.k += 1
+        self._say()
         pending = super().take(loop)  # a person's command (HMI) still goes through
         if self._stop_at is not None and self.k >= self._stop_at:
             self.stop.set()
@@ -135,38 +162,60 @@ class StepProgram(CommandInbox):
                 self.abort_reason = reason
                 self._stop_at = self.k + max(1, round(self.plan.settle / self.period))
                 log.warning("step test aborted: %s; pump back to %g", reason, self.plan.u0)
-                return Commands(mode="manual", manual_value=self.plan.u0, source="steptest")
+                return [*pending, Commands(mode="manual", manual_value=self.plan.u0,
+                                           source="steptest")]
         if self.k == 0:
-            return Commands(mode="manual", manual_value=self.plan.u0, source="steptest")
+            return [*pending, Commands(mode="manual", manual_value=self.plan.u0,
+                                       source="steptest")]
         if self.k == self.k_step and self.aborted_at is None:
-            return Commands(mode="manual", manual_value=self.plan.u1, source="steptest")
+            return [*pending, Commands(mode="manual", manual_value=self.plan.u1,
+                                       source="steptest")]
         return pending
 
 
 def run_steptest(
-    s: RunSettings, plan: StepPlan, model: str = "auto", *, with_disturbance: bool = False
+    s: RunSettings, plan: StepPlan, model: str = "auto", *, with_disturbance: bool = False,
+    progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Run the step test of ``plan`` on the plant of ``s``, then identify; return a report.
 
     The loop starts and stays in manual, its safe output is U0 (the test leaves the pump where
     it found it). On the twin the scenario's plant and flowmeter noise are played, but not its
     load-disturbance profile (a benchmark's sines and a mid-test step of half the test's size
-    are not what a commissioning engineer steps into) unless ``with_disturbance``. Returns
-    ``plan``, ``aborted_at``/``abort_reason``, ``summary`` (the run's summary.json), ``model``
-    (the identification's model.json, or None after an abort or when the data cannot be
-    identified, with ``identify_error``).
+    are not what a commissioning engineer steps into) unless ``with_disturbance``. SIGINT and
+    SIGTERM end the test early (``interrupted`` True). Returns ``plan``,
+    ``aborted_at``/``abort_reason``, ``interrupted``, ``summary`` (the run's summary.json),
+    ``model`` (the identification's model.json, or None after an abort or when the data cannot
+    be identified, with ``identify_error``) and ``result``.
     """
     from gluedose.identification import identify_data, read_historian, select_window
 
     loop_cfg = dataclasses.replace(s.loop, initial_mode="manual", u_safe=plan.u0)
     settings = dataclasses.replace(s, loop=loop_cfg)
-    if s.plant == "twin" and not with_disturbance:
+    quiet = s.plant == "twin" and not with_disturbance
+    if quiet:
         settings = dataclasses.replace(settings, scenario=s.scenario.override("disturbance", {}))
+    interrupted = {"yes": False}
 
     async def main() -> tuple[dict[str, Any], StepProgram]:
         stop = asyncio.Event()
-        program = StepProgram(plan, settings.period, stop)
-        summary = await run_async(settings, stop, inbox=program, on_ready=program.attach)
+        aloop = asyncio.get_running_loop()
+
+        def on_signal() -> None:
+            interrupted["yes"] = True
+            stop.set()
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                aloop.add_signal_handler(sig, on_signal)
+        program = StepProgram(plan, settings.period, stop, progress)
+        try:
+            summary = await run_async(settings, stop, inbox=program, on_ready=program.attach,
+                                      no_disturbance=quiet, announce=progress is not None)
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
+                    aloop.remove_signal_handler(sig)
         return summary, program
 
     summary, program = asyncio.run(main())
@@ -174,12 +223,16 @@ def run_steptest(
         "plan": dataclasses.asdict(plan),
         "aborted_at": program.aborted_at,
         "abort_reason": program.abort_reason or None,
+        "interrupted": interrupted["yes"],
         "summary": summary,
         "model": None,
         "identify_error": None,
     }
     if program.aborted_at is not None:
         report["identify_error"] = "the test was aborted: no model identified"
+        return report
+    if not summary.get("samples") or program.k <= program.k_step:
+        report["identify_error"] = "stopped before the step: nothing to identify"
         return report
     data = read_historian(summary["history"], settings.loop.name)
     data = select_window(data, 0.0, None)

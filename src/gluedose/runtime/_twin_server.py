@@ -257,6 +257,8 @@ class TwinServer:
         except ImportError as e:
             raise MissingDependency("pip install 'gluedose[opcua]'") from e
         logging.getLogger("asyncua").setLevel(logging.ERROR)
+        # a failed bind is raised to the caller, which says it in one line: not a traceback
+        logging.getLogger("asyncua.server.server").setLevel(logging.CRITICAL)
         srv = Server()
         await srv.init()
         srv.set_endpoint(f"opc.tcp://{where[0]}:{where[1]}/")
