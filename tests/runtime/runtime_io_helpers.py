@@ -87,9 +87,10 @@ def procs():
 
 
 def twin_args(protocol, port, out, *extra):
+    """A twin standing in for a PLC: a CPU of its own, i.e. a raised priority (where allowed)."""
     where = ["--opcua", f"opc.tcp://127.0.0.1:{port}"] if protocol == "opcua" else \
         ["--modbus", f"127.0.0.1:{port}"]
-    return ["twin", "plant-scale-noise", *where, "--out", str(out), *extra]
+    return ["twin", "plant-scale-noise", *where, "--out", str(out), "--priority", "fifo", *extra]
 
 
 def plant_url(protocol, port):

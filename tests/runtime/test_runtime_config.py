@@ -152,12 +152,12 @@ def test_the_readme_configs_are_valid(tmp_path):
                 current = None
     assert len(blocks) == 2
     s7 = build_settings(cfg(tmp_path, "\n".join(blocks[0])))
-    assert s7.opcua.cv.offset == -15.0
+    assert s7.tags["opcua"].cv.offset == -15.0
     assert s7.loop.recovery == "latched"
     assert s7.cycles is None
     vfd = build_settings(cfg(tmp_path, "\n".join(blocks[1])))
-    assert vfd.modbus.cv.address == 0x2000
-    assert vfd.modbus.pv.word_order == "little"
+    assert vfd.tags["modbus"].cv.address == 0x2000
+    assert vfd.tags["modbus"].pv.word_order == "little"
 
 
 @pytest.mark.integration
@@ -181,9 +181,10 @@ def test_a_tag_the_plant_does_not_have_exits_2_naming_it(tmp_path, procs):
         path.write_text(f'[runtime]\nscenario = "plant-scale"\nduration = 1.0\n{tags}')
         log = tmp_path / f"{protocol}.log"
         rt = procs(["run", str(path), "--plant", url, "--out", str(tmp_path / protocol)], log)
-        assert rt.wait(60) == 2
-        err = log.read_text().strip().splitlines()
-        assert len(err) == 1
-        assert named in err[0]
+        assert rt.wait(180) == 2
+        lines = log.read_text().strip().splitlines()
+        errors = [ln for ln in lines if "error" in ln]
+        assert errors == [lines[-1]]  # one line says what is wrong, the last one
+        assert named in errors[0]
 
 

@@ -182,12 +182,15 @@ def test_twin_killed_and_restarted(tmp_path, procs, protocol):
     assert twin2.stop() == 0
     samples, events = history(out)
     check_common(samples, events)
-    lost = [r for r in samples if r[6] & 0x8 and r[7] > killed_at]
-    assert lost, "no io_read while the twin was dead"
-    assert all(r[2] is None for r in lost)
-    assert all(r[5] == "substitute" for r in lost)
     back = [e for e in events if e[1] == "reconnect" and e[3] > killed_at]
     assert back, f"no reconnect event: {events[-12:]}"
+    lost = [r for r in samples if r[6] & 0x8 and killed_at < r[7] < back[0][3]]
+    assert lost, "no io_read while the twin was dead"
+    assert all(r[2] is None for r in lost)
+    # the first fault_samples (3) of them may still be late samples in auto, then substitute
+    assert all(r[5] == "substitute" for r in lost[3:])
+    assert any(r[5] == "substitute" for r in lost)
+    assert any(e[1] == "alarm" and e[2].startswith("link unack high: link to ") for e in events)
     # back in auto within 1 s (wall) of the reconnect (a lone later timeout may flag a row)
     auto = [r for r in samples if r[7] >= back[0][3] and r[5] == "auto"]
     assert auto, "never back in auto"

@@ -165,6 +165,7 @@ def test_a_crash_of_the_loop_still_writes_the_safe_output(tmp_path):
     db = sqlite3.connect(tmp_path / "history.sqlite")
     last = db.execute("select text from events order by rowid desc limit 1").fetchone()[0]
     db.close()
-    assert last == "auto -> inactive (error): safe output 0 written"
+    assert last == ("auto -> inactive (error): safe output 0 written, confirmed by the "
+                    "readback after 1 attempt")
     assert twin_pump["before"] != 0.0
     assert twin_pump["io"].twin.pump == 0.0

@@ -50,15 +50,85 @@ def test_late_by_less_than_a_period_keeps_the_schedule_without_a_burst():
     assert seen[5].late == 0.0  # and cycle 5 is not started early to catch up
 
 
-def test_overrun_is_counted_flagged_and_re_anchors():
+def test_an_overrun_skips_the_missed_periods_and_each_gets_its_row():
     s = FixedRateScheduler(0.01, FakeClock())
-    seen = run(s, lambda k: 0.035 if k == 2 else 0.001, 6)
-    assert [tm.k for tm in seen] == list(range(6))  # k without a gap
-    assert seen[3].overrun
+    skipped = []
+
+    async def skip(k):
+        skipped.append(k)
+
+    seen = []
+
+    async def cycle(tm):
+        seen.append(tm)
+        s.clock.t += 0.035 if tm.k == 2 else 0.001
+
+    asyncio.run(s.run(cycle, skip=skip, cycles=8))
+    # cycle 2 ran 3.5 periods: the deadlines of 3 and 4 passed, cycle 5 starts 0.5 late
+    assert [tm.k for tm in seen] == [0, 1, 2, 5, 6, 7]
+    assert skipped == [3, 4]
     assert s.stats.overruns == 1
-    assert seen[3].late == pytest.approx(0.025)
-    assert seen[4].deadline == pytest.approx(seen[3].start + 0.01)  # re-anchored
+    assert s.stats.skipped == 2
+    assert s.periods == 8
+    assert seen[3].overrun
+    assert seen[3].late == pytest.approx(0.005)
+    assert seen[3].deadline == pytest.approx(100.05)  # the schedule is never re-anchored
+    assert seen[4].deadline == pytest.approx(100.06)
     assert not seen[4].overrun
+
+
+def test_k_stays_within_one_period_of_the_clock_on_a_busy_machine():
+    import random
+
+    rng = random.Random(3)
+    s = FixedRateScheduler(0.01, FakeClock())
+
+    async def skip(k):
+        pass
+
+    async def cycle(tm):
+        # a machine that stalls now and then for up to 8 periods
+        s.clock.t += 0.08 * rng.random() if rng.random() < 0.05 else 0.002
+        assert abs(s.clock.t - (100.0 + (tm.k + 1) * 0.01)) < 0.09
+
+    asyncio.run(s.run(cycle, skip=skip, cycles=5000))
+    assert s.periods == 5000
+    end = 100.0 + 5000 * 0.01
+    assert abs(s.clock.t - end) < 0.09  # the run ends with the wall clock, not later
+    assert s.stats.overruns > 0
+
+
+def test_overrun_warnings_are_aggregated(caplog):
+    s = FixedRateScheduler(0.01, FakeClock())
+
+    async def cycle(tm):
+        s.clock.t += 0.025 if tm.k % 10 == 0 else 0.001
+
+    async def skip(k):
+        pass
+
+    with caplog.at_level("WARNING"):
+        asyncio.run(s.run(cycle, skip=skip, cycles=6000))  # 60 s, an overrun a tenth
+    lines = [r.getMessage() for r in caplog.records if "overrun" in r.getMessage()]
+    assert s.stats.overruns > 100
+    assert 5 <= len(lines) <= 8  # the first, then at most one per 10 s
+    assert "worst lateness" in lines[-1]
+
+
+def test_the_lateness_sketch_is_within_its_accuracy():
+    from gluedose.runtime import QuantileSketch
+
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    x = rng.lognormal(-7, 1, 200_000)
+    q = QuantileSketch(0.01)
+    for v in x:
+        q.add(float(v))
+    for p in (0.5, 0.99):
+        assert q.quantile(p) == pytest.approx(np.quantile(x, p, method="lower"), rel=0.011)
+    assert q.max == x.max()
+    assert len(q._buckets) < 1500
 
 
 def test_stop_event_ends_the_run():
@@ -108,4 +178,4 @@ def test_lockstep_clock_advances_the_plant_to_each_deadline():
 
     asyncio.run(s.run(cycle, cycles=4))
     assert times == [0.5, 1.0, 1.5]  # the deadline 0 needs no advance
-    assert s.stats.lateness == [0.0] * 4
+    assert (s.stats.lateness.count, s.stats.lateness.max) == (4, 0.0)

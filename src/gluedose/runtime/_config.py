@@ -127,6 +127,20 @@ class RunSettings:
         return self.io.timeout if self.io.timeout is not None else 0.6 * wall_period
 
 
+def _loopback(url: str) -> bool:
+    """Whether the plant URL names a loopback address (where a ``gluedose twin`` may run)."""
+    import ipaddress
+    from urllib.parse import urlsplit
+
+    host = urlsplit(url).hostname or ""
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
 def _tags(top: TableReader) -> dict[str, Any]:
     """Every adapter's tag map: from its CONFIG table, or the twin's."""
     return {a.table: a.parse_tags(top.table(a.table) if top.has(a.table) else None)
@@ -318,9 +332,9 @@ def build_settings(target: str | None, *, plant: str | None = None,
 
     per = flag_positive("--period", period, f_period) or sc.run.dt
     spd = flag_positive("--speed", speed, f_speed) or 1.0
-    if scheme != "twin" and spd != 1.0:
-        raise ConfigError(f"--speed acts on the embedded twin only (a plant's time is its own), "
-                          f"got {spd!r} with the plant {plant_s!r}")
+    if scheme != "twin" and spd != 1.0 and not _loopback(plant_s):
+        raise ConfigError(f"--speed acts on a twin only (a plant's time is its own), got "
+                          f"{spd!r} with the plant {plant_s!r}")
     if watchdog is not None and not (math.isfinite(watchdog) and watchdog >= 0):
         raise ConfigError(f"--watchdog must be a number >= 0 [s] (0: off), got {watchdog!r}")
     wd_s = watchdog if watchdog is not None else (f_watchdog if f_watchdog is not None else 1.0)

@@ -151,14 +151,20 @@ class LoopRun:
         self.controller.track(0.0)
         self.controller.reset()
         self.actuator.limit(0.0, 0.0)
-        if self.settings.clock == "realtime":
-            for _ in range(3):
-                await self.link.read()
-                await self.link.write(self.block.loop_step.u_applied)
         # everything allocated so far (numba, scipy, asyncua) out of the collector's reach:
         # a full pass over it would stall a cycle by tens of ms
         gc.collect()
         gc.freeze()
+
+    async def touch_plant(self) -> None:
+        """Read and write the plant once (its first requests allocate), right before k = 0.
+
+        The write is the safe value the pump rests at; a twin's clock starts at its first
+        command, so this runs last before the first cycle.
+        """
+        if self.settings.clock == "realtime":
+            await self.link.read()
+            await self.link.write(self.block.loop_step.u_applied)
 
     def profile_index(self, k: int) -> int:
         """Scenario sample of period k (the scenario repeats when a run outlasts it)."""
@@ -176,7 +182,7 @@ class LoopRun:
         j = self.profile_index(block.k)
         out = block.step(reading, self._r[j], commands, overrun=tm.overrun)
         ok = await link.write(out.cv_applied)
-        self._conditions(sample)
+        self._conditions(sample, out.events)
         out = block.finish(out, ok)
         events = out.events
         events.extend(link.drain_events())
@@ -189,10 +195,16 @@ class LoopRun:
         out = self.block.skip()
         self._record(out, None, self.profile_index(out.k), None, [])
 
-    def _conditions(self, sample: PlantSample | None) -> None:
+    def _conditions(self, sample: PlantSample | None, events: list[Event]) -> None:
         link, block = self.link, self.block
         block.set_condition("link", not link.connected, link.loss or None)
-        if sample is not None and sample.watchdog is not None:
+        if sample is not None and sample.watchdog is not None and \
+                sample.watchdog != self._watchdog:
+            if sample.watchdog:
+                events.append(Event("watchdog", "the plant's watchdog tripped: pump at its "
+                                    "safe value"))
+            elif self._watchdog is not None:
+                events.append(Event("watchdog", "the plant's watchdog cleared"))
             self._watchdog = sample.watchdog
         block.set_condition("watchdog", bool(self._watchdog))
 

@@ -141,11 +141,14 @@ class Link:
         Reconnect backoff [s]: doubles from min to max (max ≤ 0.5 s).
     drop_after : int
         Failed calls in a row (timeouts, bad replies) that drop the connection.
+    sleep : callable
+        The supervisor's wait between attempts (``asyncio.sleep``; injectable for tests).
     """
 
     def __init__(self, io: PlantIO, *, timeout: float | None, connect_timeout: float = 1.0,
                  backoff_min: float = 0.05, backoff_max: float = 0.25,
-                 drop_after: int = 10) -> None:
+                 drop_after: int = 10,
+                 sleep: Callable[[float], Awaitable[None]] = asyncio.sleep) -> None:
         if not (0 < backoff_min <= backoff_max <= 0.5):
             raise ConfigError(f"reconnect backoff must satisfy 0 < min <= max <= 0.5 s, got "
                               f"{backoff_min!r}, {backoff_max!r}")
@@ -166,6 +169,7 @@ class Link:
         self.failed_reads = 0
         self.failed_writes = 0
         self.loss = ""  # why the link was last lost
+        self._sleep = sleep
 
     async def start(self, deadline_s: float,
                     waiting: Callable[[float, str], None] | None = None) -> None:
@@ -226,7 +230,7 @@ class Link:
                 except (PlantIOError, ConfigError) as exc:  # a changed PLC program: keep trying
                     log.log(logging.ERROR if isinstance(exc, ConfigError) else logging.DEBUG,
                             "reconnect attempt %d: %s", self.attempts, exc)
-                    await asyncio.sleep(delay)
+                    await self._sleep(delay)
                     delay = min(2 * delay, self.backoff_max)
                     continue
                 self.connected = True

@@ -276,8 +276,12 @@ async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
             on_ready(loop)
         if s.clock == "realtime":
             priority = raise_priority(s.priority)
+        await loop.touch_plant()
         if announce:
             what = "until Ctrl-C" if s.cycles is None else f"{s.cycles * s.period:g} s"
+            if s.speed != 1.0 and s.plant != "twin":
+                _say(f"speed {s.speed:g}: the plant must be a gluedose twin run with --speed "
+                     f"{s.speed:g}")
             _say(f"running {s.kind} on {link.io.description} ({s.scenario.name}), period "
                  f"{s.period:g} s, priority {priority}, {what}: Ctrl-C to stop")
         wall0, cpu0 = time.monotonic(), time.process_time()
