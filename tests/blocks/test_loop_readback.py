@@ -117,7 +117,7 @@ def test_derived_defaults_and_tag_tables(tmp_path):
     cfg = tmp_path / "run.toml"
     cfg.write_text('[runtime]\nplant = "modbus://127.0.0.1:5020"\n'
                    "[modbus.pv]\naddress = 0\n[modbus.cv]\naddress = 10\n")
-    assert build_settings(str(cfg)).modbus.readback is None  # a map without one: no check
+    assert build_settings(str(cfg)).tags["modbus"].readback is None  # a map without one: no check
     cfg.write_text('[runtime]\nplant = "modbus://127.0.0.1:5020"\n'
                    "[modbus.pv]\naddress = 0\n[modbus.cv]\naddress = 10\n"
                    '[modbus.readback]\naddress = 30\ntable = "input"\nscale = 0.01\n'
