@@ -1,4 +1,4 @@
-"""Status bits of a loop (shared/DESIGN.md §6, after Siemens PID_Compact's error word).
+"""Status bits of a loop (after Siemens PID_Compact's error word; the runtime reference lists them).
 
 ``status`` is the OR of the bits below for one period: the conditions *of that period*. The
 bits that appeared since the last acknowledgement are kept separately
@@ -12,7 +12,7 @@ from enum import IntFlag
 
 
 class Status(IntFlag):
-    """One bit per condition; values are the DESIGN.md §6 contract."""
+    """One bit per condition; the values are a contract (historian, OPC UA, HMI)."""
 
     PV_LIMIT = 0x0001  #: PV outside [pv_min, pv_max]
     PV_FROZEN = 0x0002  #: PV unchanged for ``frozen_samples`` while the output moved

@@ -1,6 +1,6 @@
 """Reference edges, step-response measures and the run verdict.
 
-The clean reference is piecewise constant (square waves and steps, shared/DESIGN.md §4). An *edge*
+The clean reference is piecewise constant (square waves and steps, the scenario schema). An *edge*
 is a sample where it changes value; the plant starts at rest, y(0) = y0 (0 by default), so a
 reference that starts away from y0 has an edge at index 0 as well. A *level* is the run of samples
 from one edge (or from index 0) up to the next edge (or the end of the data).

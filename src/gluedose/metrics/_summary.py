@@ -1,4 +1,4 @@
-"""The metrics.json record of one controller (shared/DESIGN.md §5)."""
+"""The metrics.json record of one controller (the fields of the metrics reference)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Fault schedules of the twin (``--faults FILE``, TOML; shared/DESIGN.md §6).
+"""Fault schedules of the twin (``--faults FILE``, TOML; the kinds the runtime reference lists).
 
 ::
 

@@ -43,7 +43,7 @@ class ModbusIO:
         try:
             import pymodbus  # noqa: F401
         except ImportError as e:
-            raise MissingDependency("pip install 'gluedose[modbus]'") from e
+            raise MissingDependency("pymodbus is missing: pip install gluedose") from e
         logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
         self.host, self.port = host, port
         self.tags = tags

@@ -37,7 +37,7 @@ class OpcuaIO:
         try:
             from asyncua import ua
         except ImportError as e:
-            raise MissingDependency("pip install 'gluedose[opcua]'") from e
+            raise MissingDependency("asyncua is missing: pip install gluedose") from e
         self._ua = ua
         self.url = url
         self.tags = tags

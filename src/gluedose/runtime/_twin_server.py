@@ -255,7 +255,7 @@ class TwinServer:
             from asyncua import ua
             from asyncua.server.server import Server
         except ImportError as e:
-            raise MissingDependency("pip install 'gluedose[opcua]'") from e
+            raise MissingDependency("asyncua is missing: pip install gluedose") from e
         logging.getLogger("asyncua").setLevel(logging.ERROR)
         # a failed bind is raised to the caller, which says it in one line: not a traceback
         logging.getLogger("asyncua.server.server").setLevel(logging.CRITICAL)
@@ -309,7 +309,7 @@ class TwinServer:
             from pymodbus.server import ModbusTcpServer
             from pymodbus.simulator import DataType, SimData, SimDevice
         except ImportError as e:
-            raise MissingDependency("pip install 'gluedose[modbus]'") from e
+            raise MissingDependency("pymodbus is missing: pip install gluedose") from e
         logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
         twin = self.twin
         tags = TWIN_MODBUS_TAGS
