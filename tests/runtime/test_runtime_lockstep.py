@@ -1,4 +1,4 @@
-"""A lockstep run is the simulation: same loop step, same plant, same numbers (DESIGN §6).
+"""A lockstep run is the simulation: same loop step, same plant, same numbers, same verdict.
 
 The lockstep clock advances the embedded twin one period per cycle; the cycle, the loop block
 and the LoopStep are the realtime ones. The twin integrates the plant exactly between command
@@ -20,7 +20,8 @@ from gluedose.runtime._config import build_settings
 from gluedose.runtime._runner import run
 from gluedose.simulation import load_scenario, simulate
 
-FIELDS = ("iae", "ise", "tv_u", "saturation_fraction", "late_error")
+FIELDS = ("iae", "ise", "itae", "tv_u", "saturation_fraction", "late_error", "peak_abs_u",
+          "overshoot_pct", "settling_time", "iae_lower_bound")
 
 
 @pytest.mark.parametrize(("scenario", "kind", "duration"), [
@@ -31,12 +32,15 @@ FIELDS = ("iae", "ise", "tv_u", "saturation_fraction", "late_error")
 def test_lockstep_run_equals_simulate(tmp_path, scenario, kind, duration):
     sc = load_scenario(scenario).override("run.duration", duration)
     sim = simulate(sc, kind)
-    expected = compute_metrics(sim)
+    expected = compute_metrics(sim, simulate(sc, kind, servo=True))  # simulate's record
     s = build_settings(scenario, controller=kind, clock="lockstep", duration=duration,
                        out=str(tmp_path))
     summary = run(s)
     for key in FIELDS:
-        assert summary["metrics"][key] == pytest.approx(expected[key], rel=1e-9, abs=1e-12), key
+        assert summary["metrics"][key] == pytest.approx(expected[key], rel=1e-9, abs=1e-12,
+                                                        nan_ok=True), key
+    assert summary["metrics"]["verdict"] == expected["verdict"]
+    assert summary["figures"]["metrics"] == "exact"
     assert summary["samples"] == sc.run.steps
     assert summary["status_samples"] == dict.fromkeys(summary["status_samples"], 0)
     db = sqlite3.connect(tmp_path / "history.sqlite")

@@ -79,8 +79,9 @@ def _metrics(loop: LoopRun, s: RunSettings) -> tuple[dict[str, Any], bool]:
     if s.clock == "lockstep" and m.n >= 2:
         from gluedose.simulation import simulate
 
-        sc = s.scenario if s.period == s.scenario.run.dt else \
-            s.scenario.override("run.dt", s.period)
+        sc = s.scenario.override("run.duration", m.n * s.period)  # the run's own length
+        if s.period != s.scenario.run.dt:
+            sc = sc.override("run.dt", s.period)
         servo = simulate(sc, s.kind, loop.params, servo=True)
     rec = metrics_record(m, diverged_at=None, servo=servo, iae_bound=m.iae_lower_bound,
                          parameters=loop.controller.parameters)
