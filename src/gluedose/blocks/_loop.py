@@ -79,6 +79,7 @@ if no time had passed — a lost read then costs nothing.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from gluedose.blocks._status import PV_BAD, Status, bit_names
@@ -230,6 +231,10 @@ class Commands:
     setpoint: float | None = None
     ack: bool = False
     source: str = "operator"
+    tuning: Mapping[str, float] | None = None  # parameter name -> new value (engineer)
+    ack_alarm: str | None = None  # alarm id to acknowledge
+    shelve: tuple[str, str, float] | None = None  # (alarm id, reason, until [s, the loop's t])
+    unshelve: str | None = None  # alarm id to return from the shelf
 
 
 NO_COMMANDS = Commands()

@@ -14,7 +14,8 @@ Roles (each has the rights of the ones before it)
 role        may write
 ==========  =============================================================================
 viewer      nothing (reads everything)
-operator    ``Setpoint``, ``Mode``, ``ManualValue``, alarm ``Acknowledge`` and ``Shelve``
+operator    ``Setpoint``, ``Mode``, ``ManualValue``, the loop's ``Acknowledge`` (latched
+            faults), alarm ``Acknowledge``, ``Shelve`` and ``Unshelve``
 engineer    + ``Tuning/<parameter>``, ``Limits/<name>``, ``Station/Recipe/<layer>``
 admin       + users
 ==========  =============================================================================
@@ -30,9 +31,37 @@ ROLES = ("viewer", "operator", "engineer", "admin")
 
 #: The least role that may write a loop's value (the last path element, or its folder).
 LOOP_WRITE_ROLE = {"Setpoint": "operator", "Mode": "operator", "ManualValue": "operator",
-                   "Tuning": "engineer", "Limits": "engineer"}
+                   "Acknowledge": "operator", "Tuning": "engineer", "Limits": "engineer"}
 ALARM_WRITE_ROLE = {"Acknowledge": "operator", "Shelve": "operator", "Unshelve": "operator"}
 STATION_WRITE_ROLE = {"Recipe": "engineer"}
+
+
+def write_role(target: str) -> str | None:
+    """The least role that may write ``target`` (None: no writable target has that shape).
+
+    Shapes: ``Loops/<loop>/<Setpoint|Mode|ManualValue|Acknowledge>``,
+    ``Loops/<loop>/<Tuning|Limits>/<name>``, ``Alarms/<area>/<id>/<Acknowledge|Shelve|Unshelve>``,
+    ``Station/Recipe/<layer>``. Whether the loop, alarm or parameter exists is not checked here.
+
+    Examples
+    --------
+    >>> write_role("Loops/flow/Setpoint"), write_role("Loops/flow/Tuning/kc")
+    ('operator', 'engineer')
+    >>> write_role("Loops/flow/ProcessValue") is None, write_role("Station/Recipe/core")
+    (True, 'engineer')
+    """
+    parts = target.split("/") if isinstance(target, str) else []
+    if any(not p for p in parts):
+        return None
+    if len(parts) == 3 and parts[0] == "Loops" and parts[2] not in ("Tuning", "Limits"):
+        return LOOP_WRITE_ROLE.get(parts[2])
+    if len(parts) == 4 and parts[0] == "Loops" and parts[2] in ("Tuning", "Limits"):
+        return LOOP_WRITE_ROLE[parts[2]]
+    if len(parts) == 4 and parts[0] == "Alarms":
+        return ALARM_WRITE_ROLE.get(parts[3])
+    if len(parts) == 3 and parts[0] == "Station":
+        return STATION_WRITE_ROLE.get(parts[1])
+    return None
 
 
 def role_allows(role: str, needed: str) -> bool:
@@ -90,7 +119,8 @@ class WriteResult:
 
     ``code`` is the OPC UA status code name the server answers with (``Good``,
     ``BadUserAccessDenied``, ``BadOutOfRange``, ``BadTypeMismatch``, ``BadNodeIdUnknown``,
-    ``BadInvalidArgument``); the HMI maps it to an HTTP status. ``message`` says why, in one line.
+    ``BadInvalidArgument``, ``BadNotWritable``, ``BadInternalError``); the HMI maps it to an HTTP
+    status. ``message`` says why, in one line.
     """
 
     code: str
