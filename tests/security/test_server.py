@@ -303,6 +303,37 @@ def test_published_values_reach_the_client(s):
         wait_refresh(srv, before)
 
 
+def test_a_subscribed_client_gets_each_published_change(s):
+    srv, core = s["srv"], s["core"]
+    got = asyncio.Queue()
+
+    class Handler:
+        def datachange_notification(self, _node, value, data):
+            got.put_nowait((value, data.monitored_item.Value.StatusCode.name))
+
+    async def go():
+        c = await connect(s, user="eve", password=PW)
+        try:
+            sub = await c.create_subscription(20, Handler())
+            await sub.subscribe_data_change(node(c, "Loops/flow/ProcessValue"))
+            first = await asyncio.wait_for(got.get(), 20)
+            seen = []
+            for pv, status in ((51.0, 0), (52.5, 0), (None, 0x0200), (None, 0x0008)):
+                core.views["flow"] = flow_view(pv=pv, status=status)
+                srv.publish()
+                seen.append(await asyncio.wait_for(got.get(), 20))
+            return first, seen
+        finally:
+            core.views["flow"] = flow_view()
+            srv.publish()
+            await c.disconnect()
+
+    first, seen = run(go())
+    assert first == (49.5, "Good")
+    assert seen == [(51.0, "Good"), (52.5, "Good"), (None, "BadSensorFailure"),
+                    (None, "BadNoCommunication")]  # invalid PV: null, the reason's status
+
+
 def test_operator_acknowledges_and_shelves_an_alarm(s):
     async def go():
         c = await connect(s, user="alice", password=PW)

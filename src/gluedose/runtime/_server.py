@@ -4,7 +4,8 @@ Address space (namespace ``urn:gluedose``; every node's string NodeId is its *ta
 path under ``Objects/Gluedose/`` the gateway, the HMI and the audit trail use)::
 
     Objects/Gluedose/Loops/<loop>/Setpoint        Double  (writable: operator)
-                                 /ProcessValue    Double  (NaN with status Bad when invalid)
+                                 /ProcessValue    Double  (null, status BadNoCommunication
+                                                           or BadSensorFailure, when invalid)
                                  /Output          Double  (the applied output)
                                  /Mode            String  (writable: operator)
                                  /Status          UInt32  (the status bits)
@@ -66,6 +67,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
+from gluedose.blocks._status import Status
 from gluedose.errors import ConfigError, MissingDependency
 from gluedose.runtime._access import ROLES, LoopView, Principal, RuntimeAccess, WriteResult
 from gluedose.security import UserStore
@@ -337,7 +339,7 @@ class OpcuaServer:
         self._ua: Any = None
         self._ns = 0
         self._nodes: dict[str, tuple[Any, Any]] = {}  # target → (NodeId, VariantType)
-        self._shown: dict[str, Any] = {}  # target → last value written
+        self._shown: dict[str, tuple[Any, str]] = {}  # target → last (value, code) written
         self._methods: dict[Any, str] = {}  # method NodeId → target
         self._ours: set[Any] = set()  # every NodeId under Objects/Gluedose
         self._activating: Any = None  # the session being activated (set around get_user)
@@ -538,45 +540,53 @@ class OpcuaServer:
         await self._method(obj, f"{base}/Shelve", [reason, duration])
         await self._method(obj, f"{base}/Unshelve", [])
 
-    def _values(self, view: LoopView) -> dict[str, Any]:
-        base = f"Loops/{view.name}"
-        out: dict[str, Any] = {
-            f"{base}/Setpoint": float(view.sp),
-            f"{base}/ProcessValue": math.nan if view.pv is None else float(view.pv),
-            f"{base}/Output": float(view.cv_applied),
-            f"{base}/Mode": view.mode,
-            f"{base}/Status": int(view.status),
-            f"{base}/ManualValue": float(view.manual_value),
+    def _values(self, view: LoopView) -> dict[str, tuple[Any, str]]:
+        """target → (value, status code name) of one loop."""
+        base, good = f"Loops/{view.name}", "Good"
+        if view.pv is None:  # invalid this period: null with the reason's status (OPC UA)
+            pv = (math.nan, "BadNoCommunication" if view.status & Status.IO_READ
+                  else "BadSensorFailure")
+        else:
+            pv = (float(view.pv), good)
+        out: dict[str, tuple[Any, str]] = {
+            f"{base}/Setpoint": (float(view.sp), good),
+            f"{base}/ProcessValue": pv,
+            f"{base}/Output": (float(view.cv_applied), good),
+            f"{base}/Mode": (view.mode, good),
+            f"{base}/Status": (int(view.status), good),
+            f"{base}/ManualValue": (float(view.manual_value), good),
         }
-        out.update({f"{base}/Tuning/{k}": float(v) for k, v in view.tuning.items()})
-        out.update({f"{base}/Limits/{k}": float(v) for k, v in view.limits.items()})
+        out.update({f"{base}/Tuning/{k}": (float(v), good) for k, v in view.tuning.items()})
+        out.update({f"{base}/Limits/{k}": (float(v), good) for k, v in view.limits.items()})
         return out
 
     async def _refresh(self) -> None:
         ua = _ua()
-        values: dict[str, Any] = {}
+        values: dict[str, tuple[Any, str]] = {}
         for name in self.access.loop_names():
             values.update(self._values(self.access.loop_view(name)))
         for area, av in self.access.alarm_views():
             base = f"Alarms/{area}/{av.id}"
             if f"{base}/State" not in self._nodes:
                 await self._alarm_nodes(area, av.id)
-            values.update({f"{base}/State": av.state, f"{base}/Priority": av.priority,
-                           f"{base}/Message": av.message, f"{base}/Active": bool(av.active),
-                           f"{base}/ShelvedUntil": math.nan if av.shelved_until is None
-                           else float(av.shelved_until)})
+            until = math.nan if av.shelved_until is None else float(av.shelved_until)
+            values.update({f"{base}/State": (av.state, "Good"),
+                           f"{base}/Priority": (av.priority, "Good"),
+                           f"{base}/Message": (av.message, "Good"),
+                           f"{base}/Active": (bool(av.active), "Good"),
+                           f"{base}/ShelvedUntil": (until, "Good")})
         now = _utc_now()
         aspace = self._ua.iserver.aspace
-        for target, v in values.items():
-            if target not in self._nodes or _same(self._shown.get(target), v):
+        for target, (v, code) in values.items():
+            shown = self._shown.get(target)
+            if target not in self._nodes or (shown is not None and shown[1] == code
+                                             and _same(shown[0], v)):
                 continue
             nid, vt = self._nodes[target]
-            bad = target.endswith("/ProcessValue") and math.isnan(v)
             dv = ua.DataValue(ua.Variant(v, vt), SourceTimestamp=now, ServerTimestamp=now,
-                              StatusCode=ua.StatusCode(ua.StatusCodes.Bad if bad
-                                                       else ua.StatusCodes.Good))
+                              StatusCode=ua.StatusCode(getattr(ua.StatusCodes, code)))
             await aspace.write_attribute_value(nid, ua.AttributeIds.Value, dv)
-            self._shown[target] = v
+            self._shown[target] = (v, code)
         self.refreshes += 1
 
     # -- security hooks (called from asyncua in the server's thread) ----------------------------
@@ -700,7 +710,7 @@ def _ua() -> Any:
 def _same(a: Any, b: Any) -> bool:
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
         return True
-    return a is not None and type(a) is type(b) and a == b
+    return type(a) is type(b) and bool(a == b)
 
 
 def _client(session: Any) -> str:
