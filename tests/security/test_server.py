@@ -74,7 +74,8 @@ def served(tmp_path_factory, certs):
 
 
 @pytest.fixture
-def s(served):
+def s(served, certs):
+    served["certs"] = certs
     served["core"].rows.clear()
     served["core"].posted.clear()
     served["sleeps"].clear()
@@ -83,11 +84,6 @@ def s(served):
 
 def connect(s, cert="good", **kw):
     return secure_client(s["srv"].endpoint_url, s["server_cert"], s["certs"][cert], **kw)
-
-
-@pytest.fixture(autouse=True)
-def _certs_in(served, certs):
-    served["certs"] = certs
 
 
 def node(c, target):
@@ -405,6 +401,20 @@ def test_insecure_is_loopback_only_and_needs_pki_and_users_otherwise(tmp_path):
         OpcuaServer(gw, "opc.tcp://127.0.0.1:4841", users=None, pki_dir=tmp_path)
     with pytest.raises(ConfigError, match=r"opc\.tcp://HOST:PORT"):
         OpcuaServer(gw, "http://127.0.0.1:4841", users=None, pki_dir=None, insecure=True)
+
+
+def test_a_port_in_use_is_one_clear_error():
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        srv = OpcuaServer(Gateway(FakeCore()), f"opc.tcp://127.0.0.1:{port}", users=None,
+                          pki_dir=None, insecure=True)
+        with pytest.raises(ConfigError, match=f"127.0.0.1:{port}: the server did not start"):
+            srv.start(timeout=120)
+        srv.stop()
 
 
 def test_insecure_server_on_loopback_anonymous_viewer():
