@@ -77,6 +77,7 @@ class _Standin:
         self.p = subprocess.Popen(args, stdout=subprocess.PIPE, text=True)
         line = self.p.stdout.readline()
         assert line.strip() == "serving", line
+        self.t_serving = time.monotonic()  # the stand-in's loop starts now
         self.url = f"opc.tcp://127.0.0.1:{self.port}/"
 
     def result(self, timeout):
@@ -175,8 +176,8 @@ def test_server_cpu_with_one_subscribed_client(benchmark, setup, security):
         s = _Standin(setup, insecure=security == "None", seconds=CPU_S, warmup=warmup)
         try:
             if security != "no-client":
-                out["notifications"] = asyncio.run(client(s.url, time.monotonic() + warmup
-                                                          + CPU_S + 1))
+                out["notifications"] = asyncio.run(client(s.url, s.t_serving + warmup
+                                                          + CPU_S - 1.5))
             out["r"] = s.result(CPU_S + warmup + 60)
         finally:
             s.kill()
