@@ -214,7 +214,7 @@ def rss_lockstep(tmp: Path, quick: bool) -> dict[str, float]:
     out: dict[str, float] = {}
     for label, dur in (("30min", 1800.0), ("2h", 7200.0)) if not quick else \
             (("5min", 300.0), ("20min", 1200.0)):
-        code, rss = run_cli(["run", "plant-scale-noise", "--clock", "lockstep", "--duration",
+        _code, rss = run_cli(["run", "plant-scale-noise", "--clock", "lockstep", "--duration",
                              str(dur), "--out", str(tmp / f"rss{label}")],
                             tmp / f"rss{label}.log", 4 * 3600)
         out[f"max_rss_mb_{label}"] = rss

@@ -81,14 +81,14 @@ def _freeze_run(tmp_path, start, duration, total):
 
 
 def test_a_frozen_noisy_flowmeter_is_flagged_within_half_a_second(tmp_path):
-    summary, flagged, _, s = _freeze_run(tmp_path, 45.2, 3.0, 50.0)
+    _summary, flagged, _, s = _freeze_run(tmp_path, 45.2, 3.0, 50.0)
     assert s.loop.noise_std == 0.01  # the twin's noise, from the scenario
     assert flagged is not None, "a 3 s freeze never flagged"
     assert 45.2 <= flagged <= 45.7
 
 
 def test_during_a_long_freeze_the_true_flow_stays_where_it_was(tmp_path):
-    summary, flagged, flow, s = _freeze_run(tmp_path, 30.0, 12.0, 45.0)
+    _summary, _flagged, flow, s = _freeze_run(tmp_path, 30.0, 12.0, 45.0)
     k0 = round(30.0 / 0.01)
     during = flow[k0:k0 + 1200]
     span = abs(s.scenario.reference.high - s.scenario.reference.low)

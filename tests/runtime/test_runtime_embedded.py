@@ -1,4 +1,4 @@
-"""``gluedose run`` with no arguments: the embedded twin (its own process) over OPC UA until Ctrl-C."""
+"""``gluedose run`` with no arguments: the embedded twin (a process) over OPC UA until Ctrl-C."""
 
 import signal
 

@@ -161,7 +161,8 @@ def test_start_fails_with_one_line_naming_the_plant():
         with pytest.raises(ConfigError, match=r"the plant at fake plant did not answer within "
                            r"1.5 s \(--connect-timeout\): refused"):
             await link.start(1.5, waiting=lambda left, err: told.append(err))
-        assert told and told[0] == "refused"  # the wait was shown
+        assert told
+        assert told[0] == "refused"
     run(main())
 
 

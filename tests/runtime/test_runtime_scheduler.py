@@ -116,9 +116,9 @@ def test_overrun_warnings_are_aggregated(caplog):
 
 
 def test_the_lateness_sketch_is_within_its_accuracy():
-    from gluedose.runtime import QuantileSketch
-
     import numpy as np
+
+    from gluedose.runtime import QuantileSketch
 
     rng = np.random.default_rng(0)
     x = rng.lognormal(-7, 1, 200_000)
