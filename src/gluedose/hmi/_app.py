@@ -193,7 +193,7 @@ class SecurityHeaders:
         await self.app(scope, receive, send_with_headers)
 
 
-@dataclass(slots=True)
+@dataclass(slots=True, eq=False)
 class _Client:
     """One websocket: its session and its bounded outgoing queue."""
 

@@ -147,8 +147,8 @@
     f.latched.textContent = v.latched_names.length ? v.latched_names.join(", ") : "—";
     const L = v.limits;
     const lim = [];
-    if ("sp_min" in L || "sp_max" in L) lim.push("SP " + G.fmt(L.sp_min, 2) + " … " + G.fmt(L.sp_max, 2) + " " + v.pv_unit);
-    if ("u_min" in L || "u_max" in L) lim.push("pump " + G.fmt(L.u_min, 2) + " … " + G.fmt(L.u_max, 2) + " " + v.cv_unit);
+    if (Number.isFinite(L.sp_min) || Number.isFinite(L.sp_max)) lim.push("SP " + G.fmt(L.sp_min, 2) + " … " + G.fmt(L.sp_max, 2) + " " + v.pv_unit);
+    if (Number.isFinite(L.u_min) || Number.isFinite(L.u_max)) lim.push("pump " + G.fmt(L.u_min, 2) + " … " + G.fmt(L.u_max, 2) + " " + v.cv_unit);
     f.limits.textContent = lim.join(" · ");
     fillSignals(f, v);
     fillTuning(f, v);
