@@ -131,8 +131,8 @@ class InterimWriter:
                 return WriteResult("BadUserAccessDenied", f"{target} needs role {need}")
             if self.station is None:
                 return WriteResult("BadNodeIdUnknown", "no station")
-            from gluedose.hmi import parse_recipe
             from gluedose.errors import ConfigError
+            from gluedose.hmi import parse_recipe
             try:
                 recipe = parse_recipe(value)
             except ConfigError as exc:

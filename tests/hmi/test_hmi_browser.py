@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import httpx
+import httpx2 as httpx
 import pytest
 from hmi_rig import PASSWORDS, Rig, wait_for
 from websockets.sync.client import connect
@@ -50,7 +50,8 @@ def test_login_shows_live_pv_and_a_moving_trend(login: Any, rig: Rig, artefacts:
     page = login("op")
     fp = faceplate(page)
     wait_for(lambda: fp.get_by_test_id("mode").inner_text() == "auto", 20, "auto after the fault")
-    assert "kg/min" in fp.inner_text() and "Hz" in fp.inner_text()
+    assert "kg/min" in fp.inner_text()
+    assert "Hz" in fp.inner_text()
     first_pv = fp.get_by_test_id("pv").inner_text()
     wait_for(lambda: fp.get_by_test_id("pv").inner_text() != first_pv, 20, "the PV to move")
     trend = page.get_by_test_id("trend")
@@ -129,24 +130,28 @@ def test_operator_cannot_open_the_recipe_editor_or_write_tuning(login: Any, rig:
     page = login("op")
     assert page.get_by_test_id("nav-recipes").count() == 0  # hidden ...
     r = page.goto(rig.url + "recipes")
-    assert r is not None and r.status == 403  # ... and refused by the server
+    assert r is not None
+    assert r.status == 403
     # the endpoints themselves, without a browser
     with api_session(rig, "op") as (c, csrf):
         kp = next(iter(rig.access.loop_view("flow").tuning))
         r = c.post("/api/write", json={"target": f"Loops/flow/Tuning/{kp}", "value": 1.0},
                    headers={"X-CSRF-Token": csrf})
-        assert r.status_code == 403 and r.json()["code"] == "BadUserAccessDenied"
+        assert r.status_code == 403
+        assert r.json()["code"] == "BadUserAccessDenied"
         r = c.post("/api/recipe/preview", headers={"X-CSRF-Token": csrf},
                    json={"layer": "surface", "shares": {"adhesive": 100}})
         assert r.status_code == 403
         r = c.post("/api/write", json={"target": "Station/Recipe/surface",
                                        "value": {"adhesive": 100}},
                    headers={"X-CSRF-Token": csrf})
-        assert r.status_code == 403 and r.json()["code"] == "BadUserAccessDenied"
+        assert r.status_code == 403
+        assert r.json()["code"] == "BadUserAccessDenied"
         assert c.get("/api/audit").status_code == 403
         # a write without the CSRF token is refused before anything else
         r = c.post("/api/write", json={"target": "Loops/flow/Setpoint", "value": 5.0})
-        assert r.status_code == 403 and "CSRF" in r.json()["error"]
+        assert r.status_code == 403
+        assert "CSRF" in r.json()["error"]
         # the websocket: pushes only; a write sent on it is refused and changes nothing
         token = c.cookies["gluedose_session"]
     sp_before = last_row(rig)[1]
@@ -224,7 +229,8 @@ def test_trend_zoom_pan_back_through_the_historian_and_csv(login: Any, rig: Rig)
     page.get_by_test_id("trend-back").click()
     h = wait_for(lambda: page.evaluate("window.hmi.history"), 20, "a history window")
     assert page.get_by_test_id("trend").get_attribute("data-mode") == "history"
-    assert h["t0"] == 0 and h["samples"] > 0
+    assert h["t0"] == 0
+    assert h["samples"] > 0
     page.get_by_test_id("trend-zoom-in").click()
     wait_for(lambda: page.evaluate("window.hmi.history.t1 - window.hmi.history.t0")
              < 0.6 * (h["t1"] - h["t0"]), 20, "a zoomed window")
@@ -235,7 +241,9 @@ def test_trend_zoom_pan_back_through_the_historian_and_csv(login: Any, rig: Rig)
     assert lines[0].startswith("run,loop,k,t,wall,sp,pv")
     t_col = [float(x.split(",")[3]) for x in lines[1:]]
     h2 = page.evaluate("window.hmi.history")
-    assert t_col and h2["t0"] - 1e-6 <= min(t_col) and max(t_col) <= h2["t1"] + 1e-6
+    assert t_col
+    assert h2["t0"] - 1e-6 <= min(t_col)
+    assert max(t_col) <= h2["t1"] + 1e-6
     page.get_by_test_id("trend-live").click()
     wait_for(lambda: page.get_by_test_id("trend").get_attribute("data-mode") == "live", 20,
              "live again")
@@ -268,7 +276,8 @@ def test_page_loads_with_the_network_off(browser: Any, rig: Rig) -> None:
         page.get_by_test_id("login-submit").click()
         page.wait_for_selector("body[data-ready='1']")
         wait_for(lambda: page.evaluate("window.hmi.draws") > 2, 20, "a drawn trend")
-        assert blocked == [] and errors == []
+        assert blocked == []
+        assert errors == []
         assert any(u.endswith("uPlot.iife.min.js") for u in seen)
     finally:
         ctx.close()
@@ -281,8 +290,11 @@ def test_page_fits_panel_and_desktop_screens(login: Any, rig: Rig, artefacts: Pa
     wait_for(lambda: page.evaluate("window.hmi.draws") > 2, 20, "a drawn trend")
     assert page.evaluate("document.documentElement.scrollWidth") <= width  # no sideways scroll
     box = page.get_by_test_id("trend").bounding_box()
-    assert box is not None and box["width"] >= 0.45 * width and box["y"] < height
+    assert box is not None
+    assert box["width"] >= 0.45 * width
+    assert box["y"] < height
     fp = faceplate(page).bounding_box()
-    assert fp is not None and fp["y"] + 120 < height  # PV/SP/CV above the fold
+    assert fp is not None
+    assert fp["y"] + 120 < height
     page.screenshot(path=str(artefacts / f"hmi-{width}x{height}.png"))
 

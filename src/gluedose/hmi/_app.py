@@ -107,16 +107,16 @@ class AuthResult(Protocol):
     """What a login attempt gives (``gluedose.security``'s ``AuthResult``)."""
 
     @property
-    def ok(self) -> bool: ...  # noqa: D102
+    def ok(self) -> bool: ...
 
     @property
-    def role(self) -> str | None: ...  # noqa: D102
+    def role(self) -> str | None: ...
 
     @property
-    def reason(self) -> str: ...  # noqa: D102
+    def reason(self) -> str: ...
 
     @property
-    def delay_s(self) -> float: ...  # noqa: D102
+    def delay_s(self) -> float: ...
 
 
 class Authenticator(Protocol):

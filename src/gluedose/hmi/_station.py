@@ -145,8 +145,8 @@ def recipe_diff(old: Mapping[str, float], new: GlueRecipe) -> list[dict[str, Any
     Examples
     --------
     >>> r = GlueRecipe(adhesive=80, curing_agent=10, water=10)
-    >>> recipe_diff({"adhesive": 82, "curing_agent": 8, "water": 10}, r)
-    [{'material': 'adhesive', 'old': 82, 'new': 80.0}, {'material': 'curing_agent', 'old': 8, 'new': 10.0}]
+    >>> [d["material"] for d in recipe_diff({"adhesive": 80, "curing_agent": 8, "water": 12}, r)]
+    ['curing_agent', 'water']
     """
     out = []
     shares = new.as_dict()

@@ -135,7 +135,7 @@
     }
     for (const [k, x] of Object.entries(v.signals)) {
       const cell = f.signals.querySelector('[data-testid="signal-' + k + '"]');
-      if (cell) cell.textContent = G.fmt(x, 4);
+      if (cell) cell.textContent = G.fmt(x, 3);
     }
   }
 
