@@ -113,9 +113,11 @@ def test_sessions_are_bounded_and_end_by_user() -> None:
     b = store.create(Principal("b", "viewer", "x"))
     clk.t = 2.0
     c = store.create(Principal("b", "viewer", "x"))
-    assert store.get(a.token) is None and len(store) == 2  # least recently seen ended
+    assert store.get(a.token) is None
+    assert len(store) == 2
     assert store.end_user("b") == 2
-    assert store.get(b.token) is None and store.get(c.token) is None
+    assert store.get(b.token) is None
+    assert store.get(c.token) is None
 
 
 # -- history -----------------------------------------------------------------------------------
@@ -144,13 +146,15 @@ def test_window_is_min_max_per_column(tmp_path: Path) -> None:
     w = SqliteHistory(tmp_path / "h.sqlite").window("flow", 10.0, 450.0, 300)
     k0, k1 = 100, 4500
     m = math.ceil((k1 - k0 + 1) / 300)
-    assert not w.raw and w.resolution == pytest.approx(m * T)
+    assert not w.raw
+    assert w.resolution == pytest.approx(m * T)
     assert w.samples == k1 - k0 + 1
     seg = pv[k0:k1 + 1]
     cols = [seg[i:i + m] for i in range(0, len(seg), m)]
     exp_min = [None if np.all(np.isnan(c)) else float(np.nanmin(c)) for c in cols]
     exp_max = [None if np.all(np.isnan(c)) else float(np.nanmax(c)) for c in cols]
-    assert w.pv[0::2] == exp_min and w.pv[1::2] == exp_max
+    assert w.pv[0::2] == exp_min
+    assert w.pv[1::2] == exp_max
     assert None in w.pv  # the all-NULL columns of the gap are gaps, not zeros
     assert w.t[0::2] == pytest.approx([(k0 + i * m) * T for i in range(len(cols))])
     assert w.cv[1::2][-1] == pytest.approx(0.5 * k1)  # the last column's max is its last cv
@@ -159,8 +163,11 @@ def test_window_is_min_max_per_column(tmp_path: Path) -> None:
 def test_short_windows_are_raw(tmp_path: Path) -> None:
     make_history(tmp_path / "h.sqlite", 300)
     w = SqliteHistory(tmp_path / "h.sqlite").window("flow", 1.0, 5.0, 100)
-    assert w.raw and w.resolution == pytest.approx(T) and w.samples == 41
-    assert w.t[0] == pytest.approx(1.0) and w.t[-1] == pytest.approx(5.0)
+    assert w.raw
+    assert w.resolution == pytest.approx(T)
+    assert w.samples == 41
+    assert w.t[0] == pytest.approx(1.0)
+    assert w.t[-1] == pytest.approx(5.0)
     assert w.sp[0] == pytest.approx(1.01)
 
 
@@ -168,7 +175,9 @@ def test_csv_of_a_window(tmp_path: Path) -> None:
     make_history(tmp_path / "h.sqlite", 300)
     n = SqliteHistory(tmp_path / "h.sqlite").export_csv("flow", 2.0, 3.0, tmp_path / "w.csv")
     lines = (tmp_path / "w.csv").read_text().splitlines()
-    assert n == 11 and len(lines) == 12 and lines[0].startswith("run,loop,k,t")
+    assert n == 11
+    assert len(lines) == 12
+    assert lines[0].startswith("run,loop,k,t")
 
 
 # -- addresses ---------------------------------------------------------------------------------
@@ -244,13 +253,16 @@ def login(c: Any, user: str) -> str:
 def test_the_session_cookie_is_httponly_and_samesite_strict(client: Any) -> None:
     r = client.post("/api/login", json={"user": "op", "password": "pw"})
     cookie = r.headers["set-cookie"].lower()
-    assert "httponly" in cookie and "samesite=strict" in cookie and "path=/" in cookie
+    assert "httponly" in cookie
+    assert "samesite=strict" in cookie
+    assert "path=/" in cookie
     assert "default-src 'self'" in r.headers["content-security-policy"]
 
 
 def test_a_wrong_password_says_nothing_about_why(client: Any) -> None:
     r = client.post("/api/login", json={"user": "op", "password": "nope"})
-    assert r.status_code == 401 and "bad" not in r.json()["error"]
+    assert r.status_code == 401
+    assert "bad" not in r.json()["error"]
     assert "set-cookie" not in r.headers
 
 
@@ -272,14 +284,16 @@ def test_writes_need_the_csrf_token_and_this_origin(client: Any) -> None:
     assert client.access.writes == []
     r = client.post("/api/write", json=body, headers={"X-CSRF-Token": csrf,
                                                       "Origin": "http://127.0.0.1:8000"})
-    assert r.status_code == 200 and client.access.writes == [("op", "Loops/flow/Setpoint", 2.0)]
+    assert r.status_code == 200
+    assert client.access.writes == [("op", "Loops/flow/Setpoint", 2.0)]
 
 
 def test_write_results_map_to_http_statuses(client: Any) -> None:
     csrf = login(client, "op")
     r = client.post("/api/write", json={"target": "Loops/flow/Tuning/kp", "value": 1.0},
                     headers={"X-CSRF-Token": csrf})
-    assert r.status_code == 403 and r.json()["code"] == "BadUserAccessDenied"
+    assert r.status_code == 403
+    assert r.json()["code"] == "BadUserAccessDenied"
     r = client.post("/api/write", content=b"{not json", headers={"X-CSRF-Token": csrf})
     assert r.status_code == 422
 
@@ -297,7 +311,8 @@ def test_loop_view_json_decodes_status_words(client: Any) -> None:
     login(client, "op")
     v = client.get("/api/loops").json()["loops"][0]
     assert v["status_names"] == ["io_read", "pv_nan"]
-    assert v["limits"] == {"u_min": -1.0, "u_max": None} and v["pv"] is None
+    assert v["limits"] == {"u_min": -1.0, "u_max": None}
+    assert v["pv"] is None
 
 
 def test_history_arguments_are_checked(client: Any) -> None:
