@@ -320,3 +320,25 @@ def test_history_arguments_are_checked(client: Any) -> None:
     assert client.get("/api/history?loop=core&t0=0&t1=1").status_code == 422
     assert client.get("/api/history?loop=flow&t0=2&t1=1").status_code == 422
     assert client.get("/api/history?loop=flow&t0=0&t1=1&columns=0").status_code == 422
+
+
+def test_wide_windows_come_from_block_summaries(tmp_path: Path) -> None:
+    """Hours-wide windows: columns of whole 5 s blocks (50 periods) + the unsummarised tail."""
+    from gluedose.hmi._history import BLOCK_S
+
+    n = 20_037  # 400 whole blocks and a tail of 37 periods
+    pv = make_history(tmp_path / "h.sqlite", n, gap=(5000, 5230))
+    hist = SqliteHistory(tmp_path / "h.sqlite")
+    hist.refresh()
+    w = hist.window("flow", 3.0, (n - 1) * T, 100)
+    size = round(BLOCK_S / T)
+    m = math.ceil((n - 30) / 100)
+    per_col = math.ceil(m / size) * size  # whole blocks per column
+    assert w.resolution == pytest.approx(per_col * T) and w.samples == n  # from k = 0
+    cols = [pv[i:i + per_col] for i in range(0, n, per_col)]
+    exp_min = [None if np.all(np.isnan(c)) else float(np.nanmin(c)) for c in cols]
+    exp_max = [None if np.all(np.isnan(c)) else float(np.nanmax(c)) for c in cols]
+    assert w.pv[0::2] == exp_min and w.pv[1::2] == exp_max
+    assert w.cv[-1] == pytest.approx(0.5 * (n - 1))  # the tail's newest output is there
+    # the same window before any summary exists: the same answer
+    assert SqliteHistory(tmp_path / "h.sqlite").window("flow", 3.0, (n - 1) * T, 100).pv == w.pv

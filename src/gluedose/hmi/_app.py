@@ -46,6 +46,7 @@ import contextlib
 import json
 import logging
 import math
+import sqlite3
 import tempfile
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable
@@ -90,6 +91,8 @@ RECIPE_EDITOR_ROLE = STATION_WRITE_ROLE["Recipe"]
 AUDIT_ROLE = "admin"
 #: Seconds between pushes of the slower parts (loop views, alarms, station).
 VIEW_PERIOD = 0.5
+#: Seconds between two refreshes of the historian reader's summaries.
+REFRESH_PERIOD = 5.0
 STATION_PERIOD = 1.0
 #: Least time between two sample pushes to one browser [s] (samples arriving meanwhile are
 #: sent together; at 10 Hz every sample is sent on its own).
@@ -220,8 +223,9 @@ class Hub:
     """
 
     def __init__(self, access: RuntimeAccess, bus: SampleBus,
-                 station: StationSource | None) -> None:
+                 station: StationSource | None, history: HistoryReader | None = None) -> None:
         self.access = access
+        self.history = history
         self.bus = bus
         self.station = station
         self.clients: set[_Client] = set()
@@ -296,9 +300,16 @@ class Hub:
     async def _periodic(self) -> None:
         n = 0
         every = max(1, round(STATION_PERIOD / VIEW_PERIOD))
+        refresh_every = max(1, round(REFRESH_PERIOD / VIEW_PERIOD))
         while True:
             await asyncio.sleep(VIEW_PERIOD)
+            if self.history is not None and n % refresh_every == 0:
+                try:  # keep the trend's summaries current (a thread: SQLite blocks)
+                    await asyncio.to_thread(self.history.refresh)
+                except (ConfigError, sqlite3.Error) as exc:  # no historian file yet
+                    log.debug("HMI: history refresh: %s", exc)
             if not self.clients:
+                n += 1
                 continue
             try:
                 self.broadcast(self.views_message())
@@ -363,7 +374,7 @@ def create_app(access: RuntimeAccess, history: HistoryReader, users: Authenticat
         Called on the HMI's loop once the app has started (the server's readiness signal).
     """
     store = sessions or SessionStore()
-    hub = Hub(access, bus, station)
+    hub = Hub(access, bus, station, history)
     static = _static_dir()
 
     def session_of(conn: HTTPConnection) -> Session | None:

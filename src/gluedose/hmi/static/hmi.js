@@ -4,7 +4,9 @@
 // alarms (on change) and the station (1 Hz, on change). Writes: POST /api/write (common.js).
 (async function main() {
   const G = window.gluedose;
+  const marks = {start: performance.now()};
   const me = await G.loadMe();
+  marks.me = performance.now();
   document.getElementById("top").append(G.header("gluedose"));
   const I = Object.fromEntries(me.fields.map((f, i) => [f, i]));
   const BITS = Object.entries(me.bits).map(([b, n]) => [Number(b), n]);
@@ -14,7 +16,7 @@
   // What tests and benchmarks read (no effect on the page).
   const hmi = window.hmi = {
     latencies: [], samples: 0, messages: 0, draws: 0, lastDrawT: null, ready: false,
-    history: null, connected: false,
+    history: null, connected: false, marks: marks,
   };
 
   const views = {};        // loop -> last LoopView json
@@ -465,6 +467,7 @@
 
   // -- start -------------------------------------------------------------------------------
   const first = await (await fetch("/api/loops", {credentials: "same-origin"})).json();
+  marks.loops = performance.now();
   const box = document.getElementById("faceplates");
   const select = document.getElementById("trend-loop");
   for (const v of first.loops) {
@@ -477,6 +480,7 @@
   select.onchange = () => selectTrend(select.value);
   connect();
   if (first.loops.length) selectTrend(first.loops[0].name);
+  marks.ready = performance.now();
   hmi.ready = true;
   document.body.dataset.ready = "1";
 })().catch((e) => {
