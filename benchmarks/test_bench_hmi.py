@@ -33,7 +33,8 @@ import pytest
 HERE = Path(__file__).resolve().parent
 OUT = HERE.parent / ".benchmarks"
 _spec = importlib.util.spec_from_file_location("hmi_rig", HERE.parent / "tests/hmi/hmi_rig.py")
-assert _spec is not None and _spec.loader is not None
+assert _spec is not None
+assert _spec.loader is not None
 rig_mod = importlib.util.module_from_spec(_spec)
 sys.modules["hmi_rig"] = rig_mod  # its dataclasses look their module up
 _spec.loader.exec_module(rig_mod)
@@ -68,17 +69,29 @@ def _hmi_threads() -> list[int]:
                                            or t.name.startswith("asyncio_"))]
 
 
-def _login(browser: Any, url: str, w: int = 1280, h: int = 800) -> tuple[Any, Any, float]:
+def _busy_ms(cdp: Any) -> float:
+    """The page renderer's main-thread busy time so far [ms] (CDP ``TaskDuration``)."""
+    metrics = cdp.send("Performance.getMetrics")["metrics"]
+    return 1e3 * next(m["value"] for m in metrics if m["name"] == "TaskDuration")
+
+
+def _login(browser: Any, url: str, w: int = 1280, h: int = 800,
+           busy: list[float] | None = None) -> tuple[Any, Any, float]:
     ctx = browser.new_context(viewport={"width": w, "height": h})
     page = ctx.new_page()
     page.goto(url + "login")
     page.get_by_test_id("login-user").fill("op")
     page.get_by_test_id("login-password").fill(rig_mod.PASSWORDS["op"])
+    cdp = ctx.new_cdp_session(page)
+    cdp.send("Performance.enable")
+    b0 = _busy_ms(cdp)
     t0 = time.perf_counter()
     page.get_by_test_id("login-submit").click()
     page.wait_for_selector("body[data-ready='1']", timeout=30_000)
-    rig_mod.wait_for(lambda: page.evaluate("window.hmi.draws") > 0, 30, "a drawn trend",
-                     interval=0.005)
+    rig_mod.wait_for(lambda: page.evaluate("window.hmi.marks.firstData"), 30,
+                     "the first samples drawn", interval=0.005)
+    if busy is not None:
+        busy.append(_busy_ms(cdp) - b0)
     return ctx, page, time.perf_counter() - t0
 
 
@@ -100,11 +113,16 @@ def test_bench_hmi_live(benchmark: Any, browser: Any, tmp_path: Path) -> None:
     try:
         def run() -> None:
             # first page load: a fresh context (no cache), navigation → ready + trend drawn
-            ctx, page, _ = _login(browser, rig.url)
-            nav = page.evaluate("performance.getEntriesByType('navigation')[0].startTime")
-            ready = page.evaluate("performance.now()")
-            figures["first_page_load_ms"] = ready - nav
-            ctx.close()
+            loads: list[float] = []
+            busy: list[float] = []  # the renderer's own work: what an idle panel PC waits for
+            for _ in range(3):
+                ctx, page, _ = _login(browser, rig.url, busy=busy)
+                loads.append(page.evaluate("window.hmi.marks.firstData - performance"
+                                           ".getEntriesByType('navigation')[0].startTime"))
+                ctx.close()
+            figures["first_page_load_ms"] = {"each": loads, "median": float(np.median(loads))}
+            figures["first_page_renderer_busy_ms"] = {"each": busy,
+                                                      "median": float(np.median(busy))}
             ctx, page, _ = _login(browser, rig.url)
             page.evaluate("window.hmi.latencies.length = 0")
             tids = _hmi_threads()
@@ -192,12 +210,21 @@ def test_bench_hmi_eight_hours(benchmark: Any, browser: Any, tmp_path: Path) -> 
     _eight_hours(db)
     users = tmp_path / "users.toml"
     add_user(users, "op", "operator", rig_mod.PASSWORDS["op"])
+    cold = SqliteHistory(db)  # no summary yet: the first window builds it
+    t_sql = time.perf_counter()
+    cold.window("flow", 0.0, 28_800.0, 1200)
+    cold_ms = 1e3 * (time.perf_counter() - t_sql)
     hist = SqliteHistory(db)
     t_sql = time.perf_counter()
+    hist.refresh()  # what the HMI's 5 s refresh has done by the time anyone zooms out
+    refresh_ms = 1e3 * (time.perf_counter() - t_sql)
+    t_sql = time.perf_counter()
     w = hist.window("flow", 0.0, 28_800.0, 1200)
-    sql_ms = 1e3 * (time.perf_counter() - t_sql)
-    figures: dict[str, Any] = {"rows": 288_000, "server_window_ms": sql_ms,
-                               "points": len(w.t), "resolution_s": w.resolution}
+    warm_ms = 1e3 * (time.perf_counter() - t_sql)
+    figures: dict[str, Any] = {"rows": 288_000, "server_window_cold_ms": cold_ms,
+                               "summary_refresh_ms": refresh_ms, "server_window_ms": warm_ms,
+                               "points": len(w.t), "resolution_s": w.resolution,
+                               "loadavg": os.getloadavg()}
     with HmiServer(_StaticAccess(28_800.0), hist, load_users(users)) as hmi:
         ctx, page, _ = _login(browser, hmi.url, 1920, 1080)
         try:

@@ -7,28 +7,19 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import math
 import shutil
 import sqlite3
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gluedose.blocks import Commands
 from gluedose.hmi import HmiServer, SqliteHistory, StationView
-from gluedose.hmi.demo import AlarmCommand, RuntimeTap, TapAccess
+from gluedose.hmi.demo import RuntimeTap, TapCore
 from gluedose.runtime import CommandInbox, build_settings, run_async
-from gluedose.runtime._access import (
-    ALARM_WRITE_ROLE,
-    LOOP_WRITE_ROLE,
-    STATION_WRITE_ROLE,
-    Principal,
-    WriteResult,
-    role_allows,
-)
+from gluedose.runtime._gateway import Gateway
 from gluedose.security import add_user, load_users
 
 PASSWORDS = {"viewer": "viewer-pass-1", "op": "operator-pass-1", "eng": "engineer-pass-1",
@@ -60,90 +51,24 @@ def wait_for(cond: Callable[[], Any], timeout: float = 20.0, what: str = "condit
         time.sleep(interval)
 
 
-class InterimWriter:
-    """The runtime's write path for the rig until the security branch's gateway is merged.
+class DbAudit:
+    """Audit rows into the historian's ``audit`` table (the runtime's part; no hash chain here)."""
 
-    Role check by the shared role table (:func:`role_allows` and the ``*_WRITE_ROLE`` maps of
-    runtime._access), values checked, commands to the inbox, alarm commands to the tap, an
-    audit row in the historian's ``audit`` table for every attempt.
-    """
-
-    def __init__(self, inbox: CommandInbox, access: TapAccess, db: Path,
-                 station: FakeStation | None = None) -> None:
-        self.inbox, self.access, self.db, self.station = inbox, access, db, station
+    def __init__(self, db: Path) -> None:
+        self.db = db
         self.lock = threading.Lock()
 
-    def _audit(self, who: Principal, target: str, value: Any, res: WriteResult) -> WriteResult:
+    def __call__(self, user: str, role: str, client: str, target: str, old: str, new: str,
+                 result: str) -> None:
         with self.lock, contextlib.closing(sqlite3.connect(self.db, timeout=5.0)) as db:
             db.execute("INSERT INTO audit(wall, user, role, client, target, old, new, result) "
                        "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                       (time.time(), who.user, who.role, who.client, target, res.old,
-                        repr(value), res.code))
+                       (time.time(), user, role, client, target, old, new, result))
             db.commit()
-        return res
-
-    def __call__(self, who: Principal, target: str, value: Any) -> WriteResult:
-        return self._audit(who, target, value, self._write(who, target, value))
-
-    def _write(self, who: Principal, target: str, value: Any) -> WriteResult:
-        parts = target.split("/")
-        if parts[0] == "Loops" and len(parts) >= 3:
-            loop, what = parts[1], parts[2]
-            need = LOOP_WRITE_ROLE.get(what)
-            if need is None:
-                return WriteResult("BadNodeIdUnknown", f"no target {target}")
-            if not role_allows(who.role, need):
-                return WriteResult("BadUserAccessDenied", f"{target} needs role {need}")
-            if what == "Mode":
-                if value not in ("auto", "manual", "inactive"):
-                    return WriteResult("BadOutOfRange", f"mode {value!r}")
-                self.inbox.post(loop, Commands(mode=value, source=who.user))
-            elif what in ("Setpoint", "ManualValue"):
-                if isinstance(value, bool) or not isinstance(value, int | float) or \
-                        not math.isfinite(value):
-                    return WriteResult("BadTypeMismatch", "a finite number is needed")
-                self.inbox.post(loop, Commands(setpoint=float(value), source=who.user)
-                                if what == "Setpoint" else
-                                Commands(manual_value=float(value), source=who.user))
-            else:
-                return WriteResult("BadNotWritable", f"{target} is not applied by this rig")
-            return WriteResult("Good", new=repr(value))
-        if parts[0] == "Alarms" and len(parts) == 4:
-            need = ALARM_WRITE_ROLE.get(parts[3])
-            if need is None:
-                return WriteResult("BadNodeIdUnknown", f"no target {target}")
-            if not role_allows(who.role, need):
-                return WriteResult("BadUserAccessDenied", f"{target} needs role {need}")
-            action = {"Acknowledge": "ack", "Shelve": "shelve", "Unshelve": "unshelve"}[parts[3]]
-            reason, duration = "", 0.0
-            if action == "shelve":
-                if not (isinstance(value, dict) and str(value.get("reason", "")).strip()
-                        and isinstance(value.get("duration"), int | float)
-                        and value["duration"] > 0):
-                    return WriteResult("BadInvalidArgument", "shelving needs reason + duration")
-                reason, duration = str(value["reason"]), float(value["duration"])
-            self.access.post_alarm(AlarmCommand(parts[1], parts[2], action, who.user, reason,
-                                                duration))
-            return WriteResult("Good")
-        if parts[0] == "Station" and len(parts) == 3 and parts[1] == "Recipe":
-            need = STATION_WRITE_ROLE["Recipe"]
-            if not role_allows(who.role, need):
-                return WriteResult("BadUserAccessDenied", f"{target} needs role {need}")
-            if self.station is None:
-                return WriteResult("BadNodeIdUnknown", "no station")
-            from gluedose.errors import ConfigError
-            from gluedose.hmi import parse_recipe
-            try:
-                recipe = parse_recipe(value)
-            except ConfigError as exc:
-                return WriteResult("BadOutOfRange", str(exc))
-            old = self.station.set_recipe(parts[2], recipe.as_dict())
-            return WriteResult("Good", old=repr(old), new=repr(recipe.as_dict()))
-        return WriteResult("BadNodeIdUnknown", f"no target {target}")
 
 
 class FakeStation:
-    """A StationSource for the mimic: a fixed station whose recipes the writer changes."""
+    """A StationSource for the mimic: a fixed station."""
 
     def __init__(self, view: StationView) -> None:
         self._view = view
@@ -152,16 +77,6 @@ class FakeStation:
     def station_view(self) -> StationView:
         with self._lock:
             return self._view
-
-    def set_recipe(self, layer: str, shares: dict[str, float]) -> dict[str, float]:
-        with self._lock:
-            cases = list(self._view.cases)
-            for i, c in enumerate(cases):
-                if c.layer == layer:
-                    old = dict(c.recipe)
-                    cases[i] = replace(c, recipe=shares)
-            self._view = replace(self._view, cases=tuple(cases))
-            return old
 
 
 def fake_station() -> StationView:
@@ -193,7 +108,8 @@ class Rig:
 
     out: Path
     hmi: HmiServer
-    access: TapAccess
+    access: Gateway
+    core: TapCore
     inbox: CommandInbox
     station: FakeStation
     thread: threading.Thread
@@ -234,13 +150,14 @@ def start_rig(out: Path, *, period: float = 0.1, faults: str | None = None,
                               duration=0.0, faults=faults, out=str(out / "run"))
     inbox = CommandInbox()
     station = FakeStation(fake_station())
-    access = TapAccess(lambda who, target, value: writer(who, target, value))
     run_dir = out / "run"
     run_dir.mkdir(parents=True, exist_ok=True)
-    hmi = HmiServer(access, SqliteHistory(run_dir / "history.sqlite"), load_users(users),
-                    station=station, audit_rows=lambda n: audit_rows(run_dir / "history.sqlite", n))
-    writer = InterimWriter(inbox, access, run_dir / "history.sqlite", station)
-    tap = RuntimeTap(access, hmi.publish, pv_unit="kg/min", cv_unit="Hz")
+    db = run_dir / "history.sqlite"
+    core = TapCore(inbox, DbAudit(db))
+    gateway = Gateway(core)
+    hmi = HmiServer(gateway, SqliteHistory(db), load_users(users), station=station,
+                    audit_rows=lambda n: audit_rows(db, n))
+    tap = RuntimeTap(core, hmi.publish, pv_unit="kg/min", cv_unit="Hz")
     ready = threading.Event()
     box: dict[str, Any] = {}
     errors: list[BaseException] = []
@@ -272,8 +189,8 @@ def start_rig(out: Path, *, period: float = 0.1, faults: str | None = None,
             with contextlib.suppress(RuntimeError):
                 loop.call_soon_threadsafe(box["stop"].set)
 
-    rig = Rig(run_dir, hmi, access, inbox, station, t, stop, errors)
-    wait_for(lambda: access.loop_names(), 20.0, "the loop's first period")
+    rig = Rig(run_dir, hmi, gateway, core, inbox, station, t, stop, errors)
+    wait_for(lambda: gateway.loop_names(), 20.0, "the loop's first period")
     return rig
 
 

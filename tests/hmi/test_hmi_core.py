@@ -334,11 +334,13 @@ def test_wide_windows_come_from_block_summaries(tmp_path: Path) -> None:
     size = round(BLOCK_S / T)
     m = math.ceil((n - 30) / 100)
     per_col = math.ceil(m / size) * size  # whole blocks per column
-    assert w.resolution == pytest.approx(per_col * T) and w.samples == n  # from k = 0
+    assert w.resolution == pytest.approx(per_col * T)
+    assert w.samples == n
     cols = [pv[i:i + per_col] for i in range(0, n, per_col)]
     exp_min = [None if np.all(np.isnan(c)) else float(np.nanmin(c)) for c in cols]
     exp_max = [None if np.all(np.isnan(c)) else float(np.nanmax(c)) for c in cols]
-    assert w.pv[0::2] == exp_min and w.pv[1::2] == exp_max
+    assert w.pv[0::2] == exp_min
+    assert w.pv[1::2] == exp_max
     assert w.cv[-1] == pytest.approx(0.5 * (n - 1))  # the tail's newest output is there
     # the same window before any summary exists: the same answer
     assert SqliteHistory(tmp_path / "h.sqlite").window("flow", 3.0, (n - 1) * T, 100).pv == w.pv

@@ -265,9 +265,9 @@ class SqliteHistory:
             cnt = np.add.reduceat(count, idx)
             lo = np.fmin.reduceat(v[0::2], idx, axis=1)
             hi = np.fmax.reduceat(v[1::2], idx, axis=1)
-            for j, c in enumerate(idx // mb):
+            for j, col in enumerate(idx // mb):
                 if cnt[j]:
-                    cols[int(c)] = [int(cnt[j]), lo[0, j], hi[0, j], lo[1, j], hi[1, j],
+                    cols[int(col)] = [int(cnt[j]), lo[0, j], hi[0, j], lo[1, j], hi[1, j],
                                     lo[2, j], hi[2, j]]
         k_tail = b0 * size if bc < b0 else (bc + 1) * size
         if k_tail <= k1:

@@ -1,31 +1,35 @@
-"""A runtime with the web HMI attached: the demo and the test harness of the HMI.
+"""A runtime with the web HMI attached: the HMI's test harness and a template for the runner.
 
 Runs :func:`gluedose.runtime.run_async` (the real runner, loop block, scheduler, historian) with
-the embedded twin, and attaches an :class:`HmiServer` to it from outside, the way the runner
-will do it itself (``gluedose run --hmi HOST:PORT --users FILE``):
+the embedded twin and attaches an :class:`HmiServer` from outside, the way the runner will do it
+itself (``gluedose run --hmi HOST:PORT --users FILE``):
 
 - :class:`RuntimeTap` wraps the run's historian writes: after each period it updates the
   loop's :class:`LoopView` snapshot, feeds the loop's alarms (one ISA-18.2 alarm per status
-  condition, their changes logged as ``alarm`` events) and calls :meth:`HmiServer.publish`;
-- :class:`TapAccess` is the :class:`RuntimeAccess` the HMI reads (thread-safe snapshots) and
-  writes through: writes go to the ``writer`` given (the runtime's one write path: role check,
-  validation, audit row, command inbox), alarm commands are applied by the tap at the next
-  period, on the control thread.
+  condition, their changes logged as ``alarm`` events), applies the alarm commands posted since
+  the last period and calls :meth:`HmiServer.publish`;
+- :class:`TapCore` is the :class:`~gluedose.runtime._gateway.GatewayCore` behind the runtime's
+  one write path, :class:`~gluedose.runtime._gateway.Gateway` (role check, validation, audit
+  row, command inbox): loop commands go to the run's :class:`CommandInbox`, alarm commands to
+  the tap, audit rows to the ``audit`` callable given.
 
-``python -m gluedose.hmi.demo --users FILE [--hmi HOST:PORT] [SCENARIO] [--period S]`` serves
-the demo until Ctrl-C.
+The HMI reads and writes through ``Gateway(TapCore(...))`` only.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from gluedose.blocks import AlarmConfig, AlarmSet, AlarmView, Status
-from gluedose.runtime._access import LoopView, Principal, WriteResult
+from gluedose.blocks import AlarmConfig, AlarmSet, AlarmView, Commands, Status
+from gluedose.errors import ConfigError
+from gluedose.runtime._access import LoopView
+
+log = logging.getLogger(__name__)
 
 #: The loop's alarms: one per status condition (id = the bit's contract name).
 LOOP_ALARMS: tuple[tuple[Status, str, str], ...] = (
@@ -39,9 +43,6 @@ LOOP_ALARMS: tuple[tuple[Status, str, str], ...] = (
     (Status.SP_INVALID, "low", "the setpoint was invalid and is held or clamped"),
 )
 
-Writer = Callable[[Principal, str, Any], WriteResult]
-
-
 @dataclass(frozen=True, slots=True)
 class AlarmCommand:
     """An operator's alarm command, applied by the tap on the control thread."""
@@ -51,7 +52,7 @@ class AlarmCommand:
     action: str  # "ack" | "shelve" | "unshelve"
     by: str
     reason: str = ""
-    duration: float = 0.0
+    until: float = 0.0  # shelved until [s, the loop's t]
 
 
 def loop_alarm_set(off_delay: float = 1.0) -> AlarmSet:
@@ -62,23 +63,29 @@ def loop_alarm_set(off_delay: float = 1.0) -> AlarmSet:
                                 off_delay=off_delay) for bit, prio, msg in LOOP_ALARMS)
 
 
-class TapAccess:
-    """The :class:`RuntimeAccess` of a tapped run (module docstring).
+class TapCore:
+    """The runtime as the gateway and the HMI see it (thread-safe snapshots; module docstring).
 
     Parameters
     ----------
-    writer : callable
-        ``writer(who, target, value) -> WriteResult``: the runtime's write path.
+    inbox : CommandInbox
+        The run's operator command inbox.
+    audit : callable
+        ``audit(user, role, client, target, old, new, result)``: stores one audit row (raises
+        if it could not).
     """
 
-    def __init__(self, writer: Writer) -> None:
-        self._writer = writer
+    def __init__(self, inbox: Any, audit: Callable[[str, str, str, str, str, str, str], None]
+                 ) -> None:
+        self._inbox = inbox
+        self._audit = audit
         self._lock = threading.Lock()
         self._views: dict[str, LoopView] = {}
         self._alarms: list[tuple[str, AlarmView]] = []
         self._alarm_cmds: list[AlarmCommand] = []
+        self.unapplied: list[tuple[str, Any]] = []  # accepted commands this runner cannot apply
 
-    # -- RuntimeAccess ------------------------------------------------------------------------
+    # -- GatewayCore ----------------------------------------------------------------------------
     def loop_names(self) -> tuple[str, ...]:
         """The loops (known after their first period)."""
         with self._lock:
@@ -94,13 +101,33 @@ class TapAccess:
         with self._lock:
             return list(self._alarms)
 
-    def write(self, who: Principal, target: str, value: Any) -> WriteResult:
-        """The runtime's write path (the ``writer``)."""
-        return self._writer(who, target, value)
+    def post(self, area: str, cmd: Commands) -> None:
+        """Loop fields to the inbox, alarm fields to the tap's next period."""
+        if cmd.ack_alarm is not None:
+            self._post_alarm(AlarmCommand(area, cmd.ack_alarm, "ack", cmd.source))
+        if cmd.unshelve is not None:
+            self._post_alarm(AlarmCommand(area, cmd.unshelve, "unshelve", cmd.source))
+        if cmd.shelve is not None:
+            aid, reason, until = cmd.shelve
+            self._post_alarm(AlarmCommand(area, aid, "shelve", cmd.source, reason, until))
+        if cmd.tuning:
+            log.warning("tuning %s by %s accepted but not applied: this runner applies no "
+                        "tuning", dict(cmd.tuning), cmd.source)
+            with self._lock:
+                self.unapplied.append((area, cmd))
+        if cmd.mode is not None or cmd.manual_value is not None or cmd.setpoint is not None \
+                or cmd.ack:
+            self._inbox.post(area, Commands(mode=cmd.mode, manual_value=cmd.manual_value,
+                                            setpoint=cmd.setpoint, ack=cmd.ack,
+                                            source=cmd.source))
+
+    def audit(self, user: str, role: str, client: str, target: str, old: str, new: str,
+              result: str) -> None:
+        """One audit row (the ``audit`` callable)."""
+        self._audit(user, role, client, target, old, new, result)
 
     # -- the control thread's side ------------------------------------------------------------
-    def post_alarm(self, cmd: AlarmCommand) -> None:
-        """Queue an alarm command for the next period."""
+    def _post_alarm(self, cmd: AlarmCommand) -> None:
         with self._lock:
             self._alarm_cmds.append(cmd)
 
@@ -131,17 +158,17 @@ class RuntimeTap:
 
     Parameters
     ----------
-    access : TapAccess
-        Where the snapshots go.
+    core : TapCore
+        Where the snapshots go and the alarm commands come from.
     publish : callable
         :meth:`HmiServer.publish`.
     pv_unit, cv_unit : str
         Engineering units of the PV and the output.
     """
 
-    def __init__(self, access: TapAccess, publish: Callable[..., None], *,
-                 pv_unit: str = "kg/min", cv_unit: str = "Hz") -> None:
-        self.access = access
+    def __init__(self, core: TapCore, publish: Callable[..., None], *,
+                 pv_unit: str = "", cv_unit: str = "") -> None:
+        self.core = core
         self.publish = publish
         self.pv_unit, self.cv_unit = pv_unit, cv_unit
         self.alarms = loop_alarm_set()
@@ -170,15 +197,17 @@ class RuntimeTap:
         from gluedose.blocks import BIT_NAMES
 
         changes = []
-        for c in self.access.take_alarm_commands():
-            if c.alarm_id not in self.alarms:
-                continue
-            if c.action == "ack":
-                changes += self.alarms.acknowledge(t, c.by, c.alarm_id)
-            elif c.action == "shelve":
-                changes += self.alarms.shelve(t, c.by, c.alarm_id, c.reason, t + c.duration)
-            elif c.action == "unshelve":
-                changes += self.alarms.unshelve(t, c.by, c.alarm_id)
+        for c in self.core.take_alarm_commands():
+            try:
+                if c.action == "ack":
+                    changes += self.alarms.acknowledge(t, c.by, c.alarm_id)
+                elif c.action == "shelve":
+                    changes += self.alarms.shelve(t, c.by, c.alarm_id, c.reason, c.until)
+                elif c.action == "unshelve":
+                    changes += self.alarms.unshelve(t, c.by, c.alarm_id)
+            except ConfigError as exc:  # an id gone, an expiry passed meanwhile: say so
+                changes_text = f"{c.action} of {c.alarm_id} by {c.by} not applied: {exc}"
+                log.warning("%s", changes_text)
         changes += self.alarms.update(t, {BIT_NAMES[bit]: bool(status & bit)
                                           for bit, _, _ in LOOP_ALARMS})
         return [("alarm", ch.text) for ch in changes]
@@ -203,4 +232,4 @@ class RuntimeTap:
             limits={"sp_min": s.loop.sp_min, "sp_max": s.loop.sp_max,
                     "u_min": s.scenario.actuator.u_min, "u_max": s.scenario.actuator.u_max},
             tuning=_floats(ctrl.parameters), signals=signals)
-        self.access.update(view, [(name, v) for v in self.alarms.views()])
+        self.core.update(view, [(name, v) for v in self.alarms.views()])

@@ -5,6 +5,8 @@
 (async function main() {
   const G = window.gluedose;
   const marks = {start: performance.now()};
+  // both requests at once: the page's first state costs one round trip
+  const loopsReq = fetch("/api/loops", {credentials: "same-origin"});
   const me = await G.loadMe();
   marks.me = performance.now();
   document.getElementById("top").append(G.header("gluedose"));
@@ -250,6 +252,7 @@
     if (!b) return;
     tr.u.setData(withLimits(tr.loop, b.t, b.sp, b.pv, b.cv));
     hmi.draws++;
+    if (b.t.length && marks.firstData === undefined) marks.firstData = performance.now();
     hmi.lastDrawT = b.t.length ? b.t[b.t.length - 1] : null;
     trendBox.dataset.lastT = hmi.lastDrawT === null ? "" : String(hmi.lastDrawT);
     trendBox.dataset.points = String(b.t.length);
@@ -466,7 +469,7 @@
   }
 
   // -- start -------------------------------------------------------------------------------
-  const first = await (await fetch("/api/loops", {credentials: "same-origin"})).json();
+  const first = await (await loopsReq).json();
   marks.loops = performance.now();
   const box = document.getElementById("faceplates");
   const select = document.getElementById("trend-loop");
