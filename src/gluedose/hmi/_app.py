@@ -107,26 +107,26 @@ CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' 
 
 
 class AuthResult(Protocol):
-    """What a login attempt gives (``gluedose.security``'s ``AuthResult``)."""
+    """What a login attempt gives (``gluedose.security.AuthResult``)."""
 
     @property
-    def ok(self) -> bool: ...
+    def ok(self) -> bool:
+        """Accepted."""
 
     @property
-    def role(self) -> str | None: ...
+    def role(self) -> str:
+        """The user's role when accepted."""
 
     @property
-    def reason(self) -> str: ...
-
-    @property
-    def delay_s(self) -> float: ...
+    def delay_s(self) -> float:
+        """How long to wait before answering a refusal [s]."""
 
 
 class Authenticator(Protocol):
     """The runtime's users (``gluedose.security.UserStore``)."""
 
-    def authenticate(self, name: str, password: str, client: str, now: float) -> Any:
-        """Check one login at ``now`` (a monotonic clock [s]); an :class:`AuthResult`."""
+    def authenticate(self, name: str, password: str, client: str, now: float) -> AuthResult:
+        """Check one login at ``now`` (a monotonic clock [s])."""
 
 
 def _static_dir() -> Path:
