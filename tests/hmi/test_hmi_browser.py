@@ -126,6 +126,23 @@ def test_operator_acknowledges_an_alarm(login: Any, rig: Rig) -> None:
         wait_for(lambda: row.get_attribute("data-state") == "ack", 20, "state ack")
 
 
+def test_shelved_alarm_shows_reason_and_expiry_and_unshelves(login: Any, rig: Rig) -> None:
+    page = login("op")
+    with api_session(rig, "op") as (c, csrf):
+        r = c.post("/api/write", json={"target": "Alarms/flow/pv_spike/Shelve",
+                                       "value": {"reason": "sensor swap", "duration": 600}},
+                   headers={"X-CSRF-Token": csrf})
+        assert r.status_code == 200, r.text
+    row = page.get_by_test_id("alarm-flow-pv_spike")
+    row.wait_for(timeout=20_000)
+    assert row.get_attribute("data-state") == "shelved"
+    assert "shelved: sensor swap, until" in row.inner_text()
+    page.get_by_test_id("unshelve-flow-pv_spike").click()
+    row.wait_for(state="detached", timeout=20_000)  # back to normal: off the list
+    assert rig.rows("SELECT count(*) FROM events WHERE kind = 'alarm' AND text LIKE "
+                    "'pv_spike shelved low:%(by op: sensor swap)'")[0][0] == 1
+
+
 def test_operator_cannot_open_the_recipe_editor_or_write_tuning(login: Any, rig: Rig) -> None:
     page = login("op")
     assert page.get_by_test_id("nav-recipes").count() == 0  # hidden ...

@@ -223,7 +223,8 @@ class Access:
 
     def loop_view(self, name: str) -> LoopView:
         return LoopView("flow", 1, 0.1, 1.0, None, None, 0.0, 0.0, "auto", 0x208, 0, 0.0,
-                        "pid", limits={"u_min": -1.0, "u_max": math.inf})
+                        "pid", limits={"u_min": -1.0, "u_max": math.inf},
+                        signals={"active": 2, "model": "fast"})
 
     def alarm_views(self) -> list[tuple[str, Any]]:
         return []

@@ -143,8 +143,9 @@ def loop_view_json(v: LoopView) -> dict[str, Any]:
     """A :class:`LoopView` as JSON, with its status bits decoded into words."""
     d = {k: _json_number(x) for k, x in asdict(v).items()
          if k not in ("limits", "tuning", "signals")}
-    for k in ("limits", "tuning", "signals"):
-        d[k] = {n: _json_number(float(x)) for n, x in getattr(v, k).items()}
+    for k in ("limits", "tuning", "signals"):  # numbers as numbers, anything else as text
+        d[k] = {str(n): _json_number(float(x)) if isinstance(x, int | float) else str(x)
+                for n, x in getattr(v, k).items()}
     d["status_names"] = bit_names(v.status)
     d["latched_names"] = bit_names(v.latched)
     return d

@@ -1,8 +1,9 @@
-"""A runtime with the web HMI attached: the HMI's test harness and a template for the runner.
+"""The web HMI on today's runner, attached from outside: the HMI's harness and the runner's model.
 
-Runs :func:`gluedose.runtime.run_async` (the real runner, loop block, scheduler, historian) with
-the embedded twin and attaches an :class:`HmiServer` from outside, the way the runner will do it
-itself (``gluedose run --hmi HOST:PORT --users FILE``):
+Attaches an :class:`HmiServer` to a run of :func:`gluedose.runtime.run_async` (the real
+runner, loop block, scheduler, historian; its ``on_ready`` hook) from outside, the way the
+runner will do it itself (``gluedose run --hmi HOST:PORT --users FILE``); the HMI's tests and
+benchmarks run it with the embedded twin:
 
 - :class:`RuntimeTap` wraps the run's historian writes: after each period it updates the
   loop's :class:`LoopView` snapshot, feeds the loop's alarms (one ISA-18.2 alarm per status
@@ -42,6 +43,7 @@ LOOP_ALARMS: tuple[tuple[Status, str, str], ...] = (
     (Status.CV_READBACK, "high", "the pump does not follow its command"),
     (Status.SP_INVALID, "low", "the setpoint was invalid and is held or clamped"),
 )
+
 
 @dataclass(frozen=True, slots=True)
 class AlarmCommand:
