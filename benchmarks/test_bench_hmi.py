@@ -4,7 +4,9 @@ Targets on the 2-core reference machine:
 
 * sample → drawn on screen: p95 ≤ 100 ms (the runtime's publish stamps the sample's wall time;
   the page records ``Date.now()`` in the animation frame that drew it: same clock);
-* first page load ≤ 1 s (navigation start → the operator screen ready with its trend drawn);
+* first page load ≤ 1 s (navigation start → the operator screen ready with its trend drawn),
+  and the CPU time chromium spends on it (all its processes, from /proc: on a busy machine the
+  wall time is mostly waiting for a core);
 * HMI CPU ≤ 5 % of one core with one browser attached at 10 Hz (the HMI's thread and its
   worker threads, from /proc; the control loop and the twin are not counted);
 * 8 hours of 10 Hz history (288 000 rows) drawn in ≤ 1 s (request → min/max columns → drawn);
@@ -69,10 +71,27 @@ def _hmi_threads() -> list[int]:
                                            or t.name.startswith("asyncio_"))]
 
 
-def _busy_ms(cdp: Any) -> float:
-    """The page renderer's main-thread busy time so far [ms] (CDP ``TaskDuration``)."""
-    metrics = cdp.send("Performance.getMetrics")["metrics"]
-    return 1e3 * next(m["value"] for m in metrics if m["name"] == "TaskDuration")
+def _browser_cpu_s() -> float:
+    """CPU seconds (user + system) of this process's descendants (the driver and chromium)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    parent: dict[int, int] = {}
+    cpu: dict[int, int] = {}
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            f = (d / "stat").read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError, PermissionError):
+            continue
+        parent[int(d.name)] = int(f[1])
+        cpu[int(d.name)] = int(f[11]) + int(f[12])
+    mine, todo = set(), [os.getpid()]
+    while todo:
+        p = todo.pop()
+        kids = [c for c, pp in parent.items() if pp == p and c not in mine]
+        mine.update(kids)
+        todo.extend(kids)
+    return sum(cpu[p] for p in mine) / tick
 
 
 def _login(browser: Any, url: str, w: int = 1280, h: int = 800,
@@ -82,16 +101,14 @@ def _login(browser: Any, url: str, w: int = 1280, h: int = 800,
     page.goto(url + "login")
     page.get_by_test_id("login-user").fill("op")
     page.get_by_test_id("login-password").fill(rig_mod.PASSWORDS["op"])
-    cdp = ctx.new_cdp_session(page)
-    cdp.send("Performance.enable")
-    b0 = _busy_ms(cdp)
+    b0 = _browser_cpu_s()
     t0 = time.perf_counter()
     page.get_by_test_id("login-submit").click()
     page.wait_for_selector("body[data-ready='1']", timeout=30_000)
     rig_mod.wait_for(lambda: page.evaluate("window.hmi.marks.firstData"), 30,
                      "the first samples drawn", interval=0.005)
-    if busy is not None:
-        busy.append(_busy_ms(cdp) - b0)
+    if busy is not None:  # the browser's CPU for the load: what an idle panel PC would spend
+        busy.append(1e3 * (_browser_cpu_s() - b0))
     return ctx, page, time.perf_counter() - t0
 
 
@@ -114,14 +131,14 @@ def test_bench_hmi_live(benchmark: Any, browser: Any, tmp_path: Path) -> None:
         def run() -> None:
             # first page load: a fresh context (no cache), navigation → ready + trend drawn
             loads: list[float] = []
-            busy: list[float] = []  # the renderer's own work: what an idle panel PC waits for
+            busy: list[float] = []  # chromium's CPU time for the load [ms]
             for _ in range(3):
                 ctx, page, _ = _login(browser, rig.url, busy=busy)
                 loads.append(page.evaluate("window.hmi.marks.firstData - performance"
                                            ".getEntriesByType('navigation')[0].startTime"))
                 ctx.close()
             figures["first_page_load_ms"] = {"each": loads, "median": float(np.median(loads))}
-            figures["first_page_renderer_busy_ms"] = {"each": busy,
+            figures["first_page_browser_cpu_ms"] = {"each": busy,
                                                       "median": float(np.median(busy))}
             ctx, page, _ = _login(browser, rig.url)
             page.evaluate("window.hmi.latencies.length = 0")
