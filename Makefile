@@ -32,7 +32,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/mypy
 
-bench: $(STAMP)
+bench: $(STAMP) chromium
 	$(PY) -m pytest benchmarks --benchmark-only -q
 
 clean:
