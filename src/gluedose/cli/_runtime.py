@@ -77,6 +77,17 @@ def add_parser(sub: Any) -> None:
     r.add_argument("--priority", metavar="fifo|nice|normal",
                    help="scheduling of the control loop where permitted (default fifo: "
                    "SCHED_FIFO, else nice -10, else normal)")
+    r.add_argument("--serve", metavar="opc.tcp://HOST:PORT",
+                   help="serve the loops over OPC UA (Basic256Sha256 / Aes256_Sha256_RsaPss, "
+                   "Sign or SignAndEncrypt; needs --users and --pki)")
+    r.add_argument("--hmi", metavar="HOST:PORT",
+                   help="serve the web HMI (loopback unless a host is given; needs --users)")
+    r.add_argument("--users", metavar="FILE", help="the users file (gluedose users add)")
+    r.add_argument("--pki", metavar="DIR",
+                   help="the OPC UA server's PKI folder (own/, trusted/, rejected/)")
+    r.add_argument("--insecure", action="store_true", default=None,
+                   help="--serve also without security (None endpoint, anonymous viewers): "
+                   "loopback addresses only")
     r.add_argument("--out", metavar="DIR", help="output folder (default gluedose-run)")
     r.add_argument("--log-level", default="warning", metavar="LEVEL",
                    help="debug, info, warning (default), error")
@@ -181,7 +192,8 @@ def run_run(args: argparse.Namespace) -> int:
                        period=args.period, duration=args.duration, clock=args.clock,
                        speed=args.speed, faults=args.faults, out=args.out,
                        watchdog=args.watchdog, connect_timeout=args.connect_timeout,
-                       priority=args.priority)
+                       priority=args.priority, serve=args.serve, hmi=args.hmi,
+                       users=args.users, pki=args.pki, insecure=args.insecure)
     runtime_controller(s.scenario, s.kind, s.params, s.period)  # bad kind/params fail here
     summary = run(s, announce=True)
     if not summary.get("samples"):

@@ -15,6 +15,13 @@ A CONFIG is recognised by its ``[runtime]`` table (a scenario file has none)::
     connect_timeout = 10.0           # [s] the plant must answer within this at start
     priority = "fifo"                # fifo | nice | normal: scheduling of the control loop
     out = "gluedose-run"
+    pv_unit = "kg/min"               # engineering units shown by the HMI and the OPC UA server
+    cv_unit = "Hz"
+    serve = "opc.tcp://0.0.0.0:4841" # the runtime's own OPC UA server (needs users and pki)
+    hmi = "127.0.0.1:8080"           # the web HMI (needs users)
+    users = "users.toml"             # gluedose users add NAME --role ROLE --file users.toml
+    pki = "pki"                      # own/ trusted/ rejected/ of the OPC UA server
+    insecure = false                 # a None endpoint and anonymous viewers: loopback only
 
     [controller]                     # parameters of the kind
     [loop]                           # LoopConfig: pv_min, pv_max, pv_rate_max, frozen_samples,
@@ -66,7 +73,8 @@ DEFAULT_OUT = "gluedose-run"
 CLOCKS = ("realtime", "lockstep")
 PRIORITIES = ("fifo", "nice", "normal")
 _RUNTIME_KEYS = {"scenario", "plant", "controller", "period", "duration", "clock", "speed",
-                 "faults", "watchdog", "out", "connect_timeout", "priority"}
+                 "faults", "watchdog", "out", "connect_timeout", "priority", "pv_unit",
+                 "cv_unit", "serve", "hmi", "users", "pki", "insecure"}
 _TOP = {"runtime", "controller", "loop", "io"} | {a.table for a in ADAPTERS.values()}
 _LOOP_KEYS = {f.name for f in fields(LoopConfig)} - {"period"}
 _IO_KEYS = {"timeout", "connect_timeout", "backoff_min", "backoff_max", "drop_after"}
@@ -106,6 +114,13 @@ class RunSettings:
     scenario_ref: str  # the scenario as given (a path or a built-in name)
     connect_timeout: float
     priority: str
+    pv_unit: str = ""
+    cv_unit: str = ""
+    serve: str | None = None  # the runtime's OPC UA server URL
+    hmi: str | None = None  # the HMI's HOST:PORT
+    users: Path | None = None
+    pki: Path | None = None
+    insecure: bool = False
 
     @property
     def scheme(self) -> str:
@@ -125,6 +140,33 @@ class RunSettings:
         """
         wall_period = self.period / self.speed
         return self.io.timeout if self.io.timeout is not None else 0.6 * wall_period
+
+
+def _services(serve: str | None, hmi: str | None, users: str | None, pki: str | None,
+              insecure: bool) -> dict[str, Any]:
+    """The OPC UA server's and the HMI's settings, checked (one line naming the flag)."""
+    if serve is not None:
+        from gluedose.runtime._server import parse_serve_url
+
+        parse_serve_url(serve, insecure=insecure)
+        if not insecure and (users is None or pki is None):
+            raise ConfigError("--serve needs --users FILE and --pki DIR (or --insecure, "
+                              "loopback only)")
+    elif insecure:
+        raise ConfigError("--insecure applies to --serve only")
+    if hmi is not None:
+        from gluedose.hmi import parse_hmi_address
+
+        parse_hmi_address(hmi)
+        if users is None:
+            raise ConfigError("--hmi needs --users FILE (gluedose users add NAME --role ROLE "
+                              "--file FILE)")
+    if users is not None and (serve is not None or hmi is not None):
+        from gluedose.security import load_users
+
+        load_users(users)  # a missing or bad users file fails before anything starts
+    return {"serve": serve, "hmi": hmi, "users": None if users is None else Path(users),
+            "pki": None if pki is None else Path(pki), "insecure": insecure}
 
 
 def _loopback(url: str) -> bool:
@@ -265,7 +307,9 @@ def build_settings(target: str | None, *, plant: str | None = None,
                    speed: float | None = None, faults: str | None = None,
                    out: str | None = None, watchdog: float | None = None,
                    connect_timeout: float | None = None,
-                   priority: str | None = None) -> RunSettings:
+                   priority: str | None = None, serve: str | None = None,
+                   hmi: str | None = None, users: str | None = None, pki: str | None = None,
+                   insecure: bool | None = None) -> RunSettings:
     """Resolve a run from SCENARIO|CONFIG and the command-line flags (flags win).
 
     Raises
@@ -306,6 +350,10 @@ def build_settings(target: str | None, *, plant: str | None = None,
     f_clock = rt.choice("clock", "realtime", CLOCKS)
     f_faults = rt.string("faults")
     f_out = rt.string("out")
+    f_units = (rt.string("pv_unit") or "", rt.string("cv_unit") or "")
+    f_serve, f_hmi = rt.string("serve"), rt.string("hmi")
+    f_users, f_pki = rt.string("users"), rt.string("pki")
+    f_insecure = rt.boolean("insecure", False)
     rt.done(tuple(sorted(_RUNTIME_KEYS)))
 
     if scenario_ref is None and f_scenario is not None:
@@ -371,6 +419,8 @@ def build_settings(target: str | None, *, plant: str | None = None,
                               "(lockstep reaches the twin in-process)")
     out_dir = Path(out or rel(f_out, must_exist=False) or DEFAULT_OUT)
 
+    svc = _services(serve or f_serve, hmi or f_hmi, users or rel(f_users), pki or
+                    rel(f_pki, must_exist=False), f_insecure if insecure is None else insecure)
     loop = _loop_config(sc, per, top, twin=scheme == "twin")
     io = _io_config(top)
     tags = _tags(top)
@@ -380,6 +430,7 @@ def build_settings(target: str | None, *, plant: str | None = None,
         period=per, cycles=cycles, clock=clk, speed=spd, faults=schedule, watchdog=wd,
         out=out_dir, loop=loop, io=io, tags=tags, source=source,
         scenario_ref=scenario_ref or DEFAULT_SCENARIO, connect_timeout=conn, priority=prio,
+        pv_unit=f_units[0], cv_unit=f_units[1], **svc,
     )
     if clk == "realtime" and not settings.io_timeout < per / spd:
         raise ConfigError(f"{source}: [io].timeout ({settings.io_timeout!r} s) must be shorter "

@@ -19,7 +19,7 @@ import gc
 import logging
 import math
 import threading
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -137,6 +137,8 @@ class LoopRun:
         self._watchdog: bool | None = None
         self._operator_sp = False
         self.y_true_served = False
+        #: called after each period's row with (loop, output): the OPC UA server and the HMI
+        self.listeners: list[Callable[[LoopRun, LoopOutput], None]] = []
 
     # -- start ------------------------------------------------------------------------------
     async def warm_up(self) -> None:
@@ -233,6 +235,8 @@ class LoopRun:
         r = out.sp if self._operator_sp else self._r_clean[j]
         u = out.cv if math.isfinite(out.cv) else out.cv_applied
         self._chunk.add(t, r, y, u, out.cv_applied)
+        for listener in self.listeners:
+            listener(self, out)
 
     # -- a tuning change --------------------------------------------------------------------
     def _retune(self, cmd: Commands) -> None:

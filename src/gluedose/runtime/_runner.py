@@ -47,6 +47,7 @@ from gluedose.runtime._plantio import Link, PlantIO
 from gluedose.runtime._priority import normal_priority, raise_priority
 from gluedose.runtime._run_plot import plot_run
 from gluedose.runtime._scheduler import FixedRateScheduler, LockstepClock, RealtimeClock
+from gluedose.runtime._services import Services
 from gluedose.runtime._twin import Twin
 from gluedose.runtime._twin_process import STARTUP_S, TwinProcess
 
@@ -262,6 +263,7 @@ async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
         loop.historian.event(loop.name, loop.block.t, "mode", text)
 
     summary: dict[str, Any] | None = None
+    services: Services | None = None
     try:
         if announce and s.plant != "twin":
             _say(f"connecting to {s.plant}")
@@ -269,6 +271,11 @@ async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
             summary = {"samples": 0, "stopped": "before the plant answered", "wrote": []}
             return summary
         historian = loop.historian = Historian(out / "history.sqlite")
+        services = Services(s, [loop], inbox, historian, out / "history.sqlite")
+        for what in services.start():
+            if announce:
+                _say(f"serving the {what}")
+        loop.listeners.append(services.period)
         historian.event(loop.name, 0.0, "mode",
                         f"start: {loop.controller.kind} on {link.io.description}, period "
                         f"{s.period:g} s, clock {s.clock}, mode {s.loop.initial_mode}")
@@ -297,6 +304,8 @@ async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
         await write_safe("stop")
         summary = summarise(loop, scheduler, s, wall_s=wall_s, cpu_s=cpu_s, priority=priority)
     finally:
+        if services is not None:
+            services.stop()
         await link.stop()
         if loop.historian is not None:
             loop.historian.close()
