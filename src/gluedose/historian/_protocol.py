@@ -39,8 +39,12 @@ class HistorianHealth:
         The last store error (empty if none).
     written : int
         Rows committed so far.
+    spooled : int
+        Rows in the local store-and-forward spool, waiting for the server (PostgreSQL only).
     forwarded : int
-        Rows forwarded from the local spool to the server (store-and-forward only).
+        Rows forwarded from the spool to the server so far.
+    server_error : str
+        Why the server is away (empty while it answers, and for SQLite).
     """
 
     backlog: int = 0
@@ -50,7 +54,9 @@ class HistorianHealth:
     failing: bool = False
     last_error: str = ""
     written: int = 0
+    spooled: int = 0
     forwarded: int = 0
+    server_error: str = ""
 
 
 @dataclass(frozen=True, slots=True)

@@ -319,6 +319,10 @@ class SqlStore:
             return True
         return more
 
+    def state(self) -> tuple[int, int, str]:
+        """Nothing is spooled by a store that writes directly."""
+        return 0, 0, ""
+
     def close(self) -> None:
         """Close the connection."""
         self.d.close()

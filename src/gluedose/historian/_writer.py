@@ -66,6 +66,10 @@ class Store(Protocol):
         """One bounded unit of retention work; True if more is waiting."""
         ...
 
+    def state(self) -> tuple[int, int, str]:
+        """Rows spooled, rows forwarded, the server's error (store-and-forward; else 0, 0, "")."""
+        ...
+
     def close(self) -> None:
         """Release the store."""
         ...
@@ -202,12 +206,13 @@ class Writer:
 
     def health(self) -> HistorianHealth:
         """Backlog, buffer, overflow and the store's state, now."""
+        spooled, forwarded, server_error = self._store.state()
         with self._lock:
             return HistorianHealth(
                 backlog=self._items, backlog_max=self._backlog_max, buffered=self._rows,
                 overflowed=self._overflowed, failing=self._failing,
-                last_error=self._last_error, written=self._written,
-                forwarded=int(getattr(self._store, "forwarded", 0)))
+                last_error=self._last_error, written=self._written, spooled=spooled,
+                forwarded=forwarded, server_error=server_error)
 
     def _note_error(self, text: str) -> None:
         with self._lock:
