@@ -7,10 +7,10 @@ import sys
 from collections.abc import Sequence
 
 from gluedose import __version__
-from gluedose.cli import _commands, _identify, _reproduce, _runtime, _sweep, _tune
+from gluedose.cli import _audit, _commands, _identify, _reproduce, _runtime, _sweep, _tune
 from gluedose.errors import GluedoseError
 
-_MODULES = [_commands, _sweep, _reproduce, _identify, _tune, _runtime]
+_MODULES = [_commands, _sweep, _reproduce, _identify, _tune, _runtime, _audit]
 try:  # the dosing-line and report commands live in their own modules
     from gluedose.cli import _line
 

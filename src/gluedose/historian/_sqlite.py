@@ -100,13 +100,16 @@ def open_sqlite_reader(path: str | Path) -> SqlReader:
         tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
     except sqlite3.DatabaseError as exc:
         raise ConfigError(f"{path}: not a historian database: {_one_line(exc)}") from None
-    if cols != list(SAMPLE_COLUMNS) or "events" not in tables:
+    if cols != list(SAMPLE_COLUMNS):
         db.close()
         raise ConfigError(f"{path}: not a gluedose historian (no samples table with the "
                           f"columns {', '.join(SAMPLE_COLUMNS)})")
     try:
         if "archive" not in tables:  # a file of an earlier version: nothing archived yet
             db.executescript(_RETENTION_TABLES)
+        if "events" not in tables:
+            db.executescript("CREATE TEMP TABLE IF NOT EXISTS events(run INTEGER, t REAL, "
+                             "wall REAL, loop TEXT, kind TEXT, text TEXT)")
         if "audit" not in tables:
             db.executescript("CREATE TEMP TABLE IF NOT EXISTS audit(id INTEGER PRIMARY KEY, "
                              "wall REAL, user TEXT, role TEXT, client TEXT, target TEXT, "

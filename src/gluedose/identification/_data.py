@@ -2,8 +2,8 @@
 
 Conventions (the simulations' and the runtime's): y_k is the measurement at t_k, u_k the input
 applied from t_k to t_{k+1} (zero-order hold), so y_k answers u_{k−1}, u_{k−2}, … The sample
-time must be regular (any value). A historian (shared/DESIGN.md §6, table ``samples``) gives
-u = ``cv_applied``, y = ``pv``; a row whose ``pv`` is NULL (a bad sample the controller never
+time must be regular (any value). A historian (read through :mod:`gluedose.historian`, any
+store, table ``samples``) gives u = ``cv_applied``, y = ``pv``; a row whose ``pv`` is NULL (a bad sample the controller never
 saw) is kept in the input sequence and left out of the fit (``valid`` False); leading and
 trailing such rows are dropped.
 
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import math
-import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -155,75 +154,56 @@ def read_csv(path: str | Path) -> IdentData:
     return IdentData(t, u, y, valid, dt, where)
 
 
-HISTORIAN_COLUMNS = ("run", "loop", "k", "t", "pv", "cv_applied")
-
-
 def read_historian(
-    path: str | Path, loop: str | None = None, run: int | None = None
+    path: str | Path, loop: str | None = None, run: int | None = None,
+    t_from: float | None = None, t_to: float | None = None,
 ) -> IdentData:
-    """Read one loop of one run from a ``gluedose run`` historian (SQLite, table ``samples``).
+    """Read one loop of one run from a ``gluedose run`` historian (any store).
+
+    Read through :func:`gluedose.historian.open_reader`: the store's reader does the one schema
+    check, and a span older than the raw retention comes back reconstructed from the compressed
+    signals at every sample (each within its stated deviation); the notes say which
+    resolution was read.
 
     Parameters
     ----------
     path : str or Path
-        The history.sqlite file.
+        The history.sqlite file, ``sqlite:///PATH`` or ``postgresql://…``.
     loop : str, optional
         Loop name; required when the run has several loops.
     run : int, optional
-        Run number; default the last run in the file.
+        Run number; default the last run.
+    t_from, t_to : float, optional
+        Read only this span of t [s] (the whole run otherwise).
     """
-    p = Path(path)
-    where = str(p)
-    if not p.is_file():
-        raise ConfigError(f"{where}: no such file")
+    from gluedose.historian import open_reader, select
+
+    reader = open_reader(path)
     try:
-        con = sqlite3.connect(f"file:{p}?mode=ro", uri=True)
-    except sqlite3.Error as exc:
-        raise ConfigError(f"{where}: cannot open as SQLite: {exc}") from None
-    try:
-        try:
-            cols = [r[1] for r in con.execute("PRAGMA table_info(samples)")]
-        except sqlite3.DatabaseError as exc:
-            raise ConfigError(f"{where}: not a historian (SQLite) file: {exc}") from None
-        if not cols:
-            raise ConfigError(f"{where}: no table 'samples' (not a gluedose run historian)")
-        missing = [c for c in HISTORIAN_COLUMNS if c not in cols]
-        if missing:
-            raise ConfigError(f"{where}: table 'samples' lacks column(s) {missing}")
-        runs = [r[0] for r in con.execute("SELECT DISTINCT run FROM samples ORDER BY run")]
-        if not runs:
-            raise ConfigError(f"{where}: table 'samples' is empty")
-        if run is None:
-            run = int(runs[-1])
-        elif run not in runs:
-            raise ConfigError(f"{where}: no run {run}; runs in the file: {runs}")
-        loops = [r[0] for r in con.execute(
-            "SELECT DISTINCT loop FROM samples WHERE run = ? ORDER BY loop", (run,))]
-        if loop is None:
-            if len(loops) != 1:
-                raise ConfigError(f"{where}: run {run} has loops {loops}; choose one with --loop")
-            loop = str(loops[0])
-        elif loop not in loops:
-            raise ConfigError(f"{where}: run {run} has no loop {loop!r}; loops: {loops}")
-        rows = con.execute(
-            "SELECT k, t, pv, cv_applied FROM samples WHERE run = ? AND loop = ? ORDER BY k",
-            (run, loop),
-        ).fetchall()
-    except sqlite3.DatabaseError as exc:
-        raise ConfigError(f"{where}: cannot read the historian: {exc}") from None
+        sel = select(reader, run, loop, t_from, t_to, one_loop=True)
+        run, loop = sel.run, sel.loops[0].loop
+        cols: dict[str, list[np.ndarray]] = {"k": [], "t": [], "pv": [], "cv_applied": []}
+        counts: dict[str, int] = {}
+        for chunk in reader.samples(run, loop, t_from, t_to, regular=True):
+            for name in cols:
+                cols[name].append(chunk.column(name))
+            counts[chunk.resolution] = counts.get(chunk.resolution, 0) + len(chunk)
     finally:
-        con.close()
-    label = f"{where} (run {run}, loop {loop!r})"
-    k = np.array([r[0] for r in rows], dtype=np.int64)
-    t = np.array([np.nan if r[1] is None else r[1] for r in rows], dtype=np.float64)
-    pv = np.array([np.nan if r[2] is None else r[2] for r in rows], dtype=np.float64)
-    cv = np.array([np.nan if r[3] is None else r[3] for r in rows], dtype=np.float64)
+        reader.close()
+    label = f"{reader.source} (run {run}, loop {loop!r})"
+    if not counts:
+        raise ConfigError(f"{label}: no samples in the selected span")
+    k, t, pv, cv = (np.concatenate(cols[n]) for n in ("k", "t", "pv", "cv_applied"))
+    k = k.astype(np.int64)
     gaps = np.flatnonzero(np.diff(k) != 1)
     if gaps.size:
         raise ConfigError(f"{label}: samples missing after k = {int(k[gaps[0]])} (next k = "
                           f"{int(k[gaps[0] + 1])}); the historian must have no gaps")
+    notes = ["history resolution: " + ", ".join(
+        f"{name} {n} samples" + (" (reconstructed within the stated deviation)"
+                                 if name == "compressed" else "")
+        for name, n in counts.items())]
     valid = np.isfinite(pv)
-    notes: list[str] = []
     if valid.any():
         first, last = int(np.argmax(valid)), int(valid.size - 1 - np.argmax(valid[::-1]))
         if first or last < valid.size - 1:
@@ -238,9 +218,8 @@ def read_historian(
     if bad_cv.size:
         raise ConfigError(f"{label}: cv_applied is NULL at k = {int(k[bad_cv[0]])}: the applied "
                           "input is unknown there; select a window without it (--from/--to)")
-    data = IdentData(t, cv, pv, valid, 0.0, label, tuple(notes))
     vmask, dt = check_record(t, cv, pv, label, valid)
-    return IdentData(data.t, data.u, data.y, vmask, dt, label, data.notes)
+    return IdentData(t, cv, pv, vmask, dt, label, tuple(notes))
 
 
 def select_window(data: IdentData, t_from: float | None, t_to: float | None) -> IdentData:
@@ -269,6 +248,9 @@ def load_data(
     t_to: float | None = None,
 ) -> IdentData:
     """Read DATA for ``gluedose identify``: SQLite historian (by its header) or CSV."""
+    text = str(path)
+    if "://" in text:  # a historian URL (sqlite:///… or postgresql://…)
+        return select_window(read_historian(text, loop, t_from=t_from, t_to=t_to), t_from, t_to)
     p = Path(path)
     if not p.exists():
         raise ConfigError(f"{p}: no such file")
@@ -280,7 +262,7 @@ def load_data(
     except OSError as exc:
         raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
     if head.startswith(b"SQLite format 3"):
-        data = read_historian(p, loop)
+        data = read_historian(p, loop, t_from=t_from, t_to=t_to)
     else:
         if loop is not None:
             raise ConfigError(f"--loop {loop!r}: only a historian file has loops; {p} is a CSV")
