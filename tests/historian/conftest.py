@@ -1,7 +1,6 @@
 import itertools
 
 import pytest
-
 from pg_cluster import PgCluster
 
 _names = itertools.count()

@@ -3,9 +3,9 @@
 Conventions (the simulations' and the runtime's): y_k is the measurement at t_k, u_k the input
 applied from t_k to t_{k+1} (zero-order hold), so y_k answers u_{k−1}, u_{k−2}, … The sample
 time must be regular (any value). A historian (read through :mod:`gluedose.historian`, any
-store, table ``samples``) gives u = ``cv_applied``, y = ``pv``; a row whose ``pv`` is NULL (a bad sample the controller never
-saw) is kept in the input sequence and left out of the fit (``valid`` False); leading and
-trailing such rows are dropped.
+store, table ``samples``) gives u = ``cv_applied``, y = ``pv``; a row whose ``pv`` is NULL (a
+bad sample the controller never saw) is kept in the input sequence and left out of the fit
+(``valid`` False); leading and trailing such rows are dropped.
 
 Every defect is a :class:`~gluedose.errors.ConfigError` with one line naming the file, the row
 or column and the rule: missing columns, non-numeric or NaN values, time not strictly
