@@ -29,7 +29,8 @@ def test_swinging_door_reconstruction_is_within_the_deviation_everywhere(seed, n
     assert np.array_equal(np.isnan(rec), np.isnan(x))  # NULL exactly where it was NULL
     ok = np.isfinite(x)
     assert np.all(np.abs(rec[ok] - x[ok]) <= dev * (1 + 1e-9) + 1e-12)
-    assert kept[0] == 0 and np.all(np.diff(kept) > 0)
+    assert kept[0] == 0
+    assert np.all(np.diff(kept) > 0)
 
 
 @given(seed=st.integers(0, 10_000), n=st.integers(1, 400), dev=st.floats(0.0, 0.3))
@@ -91,7 +92,9 @@ def test_aggregates_equal_brute_force_per_second():
         f = v[np.isfinite(v)]
         assert a.n[j] == sel.sum()
         assert a.stats["pv_mean"][j] == pytest.approx(f.mean(), rel=1e-12)
-        assert a.stats["pv_min"][j] == f.min() and a.stats["pv_max"][j] == f.max()
+        assert a.stats["pv_min"][j] == f.min()
+        assert a.stats["pv_max"][j] == f.max()
         assert np.array_equal(a.stats["pv_last"][j], v[-1], equal_nan=True)
         assert a.status[j] == np.bitwise_or.reduce(status[sel])
-        assert a.mode[j] == mode[sel][-1] and a.wall[j] == wall[sel][0]
+        assert a.mode[j] == mode[sel][-1]
+        assert a.wall[j] == wall[sel][0]

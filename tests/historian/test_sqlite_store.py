@@ -48,7 +48,9 @@ def test_schema_is_the_contract_and_runs_append(tmp_path):
     assert [r[0] for r in db.execute("select k from samples where run = 2 order by k")] == \
         list(range(50))
     pv, status, mode = db.execute("select pv, status, mode from samples where k = 0").fetchone()
-    assert pv is not None and status == 0x4 and mode == "auto"
+    assert pv is not None
+    assert status == 0x4
+    assert mode == "auto"
 
 
 def test_audit_rows_are_chained_and_every_tampering_is_named(tmp_path):
@@ -62,7 +64,9 @@ def test_audit_rows_are_chained_and_every_tampering_is_named(tmp_path):
     rows = list(reader.audit_rows())
     reader.close()
     check = verify_audit(rows)
-    assert check.ok and check.rows == 6 and check.head == rows[-1][10]
+    assert check.ok
+    assert check.rows == 6
+    assert check.head == rows[-1][10]
     assert [r[0] for r in rows] == list(range(1, 7))
 
     def bad(rows_):
@@ -70,15 +74,18 @@ def test_audit_rows_are_chained_and_every_tampering_is_named(tmp_path):
 
     changed = [list(r) for r in rows]
     changed[2][7] = "600"  # row 3's new value
-    assert bad(changed).bad_id == 3 and "changed" in bad(changed).reason
+    assert bad(changed).bad_id == 3
+    assert "changed" in bad(changed).reason
     deleted = rows[:2] + rows[3:]
-    assert bad(deleted).bad_id == 3 and "deleted" in bad(deleted).reason
+    assert bad(deleted).bad_id == 3
+    assert "deleted" in bad(deleted).reason
     replaced = [list(r) for r in rows]
     replaced[3][1] += 1.0  # a forged row 4 with a hash recomputed from its own fields
     from gluedose.historian import chain_hash
 
     replaced[3][10] = chain_hash(*replaced[3][:10])
-    assert bad(replaced).bad_id == 5 and "inserted or replaced" in bad(replaced).reason
+    assert bad(replaced).bad_id == 5
+    assert "inserted or replaced" in bad(replaced).reason
     assert bad(rows[1:]).bad_id == 1
     assert not verify_audit(rows[:-1], expect_head=check.head).ok
     # a second run continues the same chain
@@ -197,13 +204,14 @@ def test_retention_archives_old_minutes_and_reads_stay_transparent(tmp_path):
     with pytest.raises(Exception, match="compressed"):
         list(reader.samples(w.run, "flow", resolution="raw"))
     info = reader.runs()[0]
-    assert info.samples == len(rows) and info.raw_from == pytest.approx(120.0)
+    assert info.samples == len(rows)
+    assert info.raw_from == pytest.approx(120.0)
     assert info.faults == 5
     reader.close()
 
 
 def test_archive_and_events_expire_after_retain_audit_never(tmp_path):
-    w, store, clock, rows, cfg = archived_history(tmp_path, minutes=2)
+    w, store, clock, _rows, _cfg = archived_history(tmp_path, minutes=2)
     w.audit("ann", "operator", "hmi", "flow/Setpoint", "1", "2", "ok")
     wait_written(w)
     clock.now += 86400.0 * 2
@@ -273,12 +281,14 @@ def test_a_full_disk_buffers_counts_overflow_and_writes_the_backlog_in_order(tmp
             feed(h, rows[k:k + 10])
             k += 10
             time.sleep(0.002)
-        assert h.health().failing and "full" in h.health().last_error
+        assert h.health().failing
+        assert "full" in h.health().last_error
         before = k
         feed(h, rows[k:k + 1500])  # the loop goes on: 1500 more periods, the buffer holds 600
         k += 1500
         health = h.health()
-        assert health.overflowed > 0 and health.buffered <= 600
+        assert health.overflowed > 0
+        assert health.buffered <= 600
         filler.unlink()
         wait_written(h, 60)  # the backlog goes in once the store accepts again
         feed(h, rows[k:k + 100])
