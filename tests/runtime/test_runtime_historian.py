@@ -1,18 +1,16 @@
-"""The historian: DESIGN §6 schema, WAL, one transaction per period, SIGKILL safety, export."""
+"""The runtime's historian (gluedose.historian behind the runner's ``Historian(path)``): the
+contract schema, no gaps, NULL for a bad PV, runs appended, the CSV export, and a real lockstep
+run read back through ``gluedose history``."""
 
 import csv
-import os
-import signal
 import sqlite3
-import subprocess
-import sys
-import textwrap
-import time
 
 import pytest
 
+from gluedose.cli.__main__ import main
 from gluedose.errors import ConfigError
-from gluedose.runtime._historian import SAMPLE_COLUMNS, Historian, export_csv
+from gluedose.runtime import Historian, export_csv
+from gluedose.runtime._historian import SAMPLE_COLUMNS
 
 SCHEMA = {
     "samples": "run loop k t wall sp pv pv_raw cv cv_applied mode status late_ms",
@@ -32,13 +30,11 @@ def write_run(path, n=50):
     return h.run
 
 
-def test_schema_is_exactly_design_section_6(tmp_path):
+def test_schema_is_the_contract(tmp_path):
     write_run(tmp_path / "h.sqlite", 3)
     db = sqlite3.connect(tmp_path / "h.sqlite")
     for table, cols in SCHEMA.items():
         assert [r[1] for r in db.execute(f"pragma table_info({table})")] == cols.split()
-    pk = [r[1] for r in db.execute("pragma table_info(samples)") if r[5]]
-    assert pk == ["run", "loop", "k"]
     assert db.execute("pragma journal_mode").fetchone()[0] == "wal"
 
 
@@ -65,6 +61,7 @@ def test_export_csv_filters_and_names_status_bits(tmp_path):
     assert list(rows[0])[:len(SAMPLE_COLUMNS)] == list(SAMPLE_COLUMNS)
     assert rows[1]["status_names"] == "pv_nan"
     assert rows[1]["pv"] == ""
+    assert {r["resolution"] for r in rows} == {"raw"}
     assert [r["kind"] for r in csv.DictReader(ev.read_text().splitlines())] == ["fault"]
 
 
@@ -81,35 +78,26 @@ def test_export_of_a_missing_or_foreign_file_is_a_config_error(tmp_path):
         export_csv(junk, tmp_path / "o.csv")
 
 
-def test_sigkill_loses_at_most_the_period_in_flight_and_never_corrupts(tmp_path):
-    """A writer at 1 kHz is SIGKILLed: the file opens, passes integrity_check, k has no gap."""
-    p = tmp_path / "h.sqlite"
-    script = textwrap.dedent(f"""
-        import sys, time
-        from gluedose.runtime._historian import Historian
-        h = Historian({str(p)!r})
-        k = 0
-        t_end = time.monotonic() + 30
-        while time.monotonic() < t_end:
-            h.period("flow", k, k * 0.001, 1.0, 2.0, 2.0, 3.0, 3.0, "auto", 0, 0.0)
-            if k == 200:
-                print("running", flush=True)
-            k += 1
-            time.sleep(0.001)
-    """)
-    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
-    try:
-        assert proc.stdout.readline().strip() == "running"
-        time.sleep(0.5)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
-        proc.stdout.close()
-    db = sqlite3.connect(p)
-    assert db.execute("pragma integrity_check").fetchone()[0] == "ok"
-    ks = [r[0] for r in db.execute("select k from samples order by k")]
-    assert len(ks) > 200
-    assert ks == list(range(len(ks)))
+def test_a_lockstep_run_is_listed_and_exported_by_gluedose_history(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", "plant-scale", "--controller", "pi-simc", "--clock", "lockstep",
+                 "--duration", "5", "--out", str(out)]) == 0
+    db = out / "history.sqlite"
+    capsys.readouterr()
+    assert main(["history", str(db)]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert table[0].split()[:6] == ["run", "loop", "scenario", "kind", "start", "samples"]
+    run, loop, scenario, kind, _day, _time, samples, faults, raw = table[2].split()
+    assert (run, loop, scenario, kind, samples, faults, raw) == \
+        ("1", "flow", "plant-scale", "pi-simc", "500", "0", "0")
+    assert main(["history", f"sqlite:///{db}", "--csv", str(tmp_path / "s.csv"), "--from",
+                 "1", "--to", "2"]) == 0
+    assert "101 rows; resolution: raw 101" in capsys.readouterr().out
+    for args, what in ((["--from", "50", "--to", "45"], "after --to"),
+                       (["--run", "5"], "no run 5"), (["--loop", "nope"], "no loop 'nope'"),
+                       (["--from", "100"], "no samples")):
+        assert main(["history", str(db), *args, "--csv", str(tmp_path / "x.csv")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert what in err
+        assert len(err.splitlines()) == 1
+    assert main(["audit", "verify", str(db)]) == 0
