@@ -21,7 +21,7 @@ from gluedose.historian import (
     select,
 )
 from gluedose.historian import export_csv as _export_csv
-from gluedose.runtime._status import bit_names
+from gluedose.blocks._status import bit_names
 
 __all__ = ["EVENT_COLUMNS", "SAMPLE_COLUMNS", "Historian", "export_csv"]
 
