@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench clean
+.PHONY: install demo test lint bench soak pg-server clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,15 +17,32 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/gluedose reproduce --out gluedose-report
 
-test: $(STAMP)
+# The historian's PostgreSQL tests start throwaway clusters of Debian's server: install it where
+# it is missing (as root; no default cluster is created, nothing is left running).
+pg-server:
+	@ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || { \
+	  mkdir -p /etc/postgresql-common && \
+	  { [ -e /etc/postgresql-common/createcluster.conf ] || \
+	    echo "create_main_cluster = false" > /etc/postgresql-common/createcluster.conf; } && \
+	  apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q -o Dpkg::Options::=--force-confold postgresql; }
+
+test: $(STAMP) pg-server
 	HYPOTHESIS_PROFILE=ci $(PY) -m pytest -q
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/mypy
 
-bench: $(STAMP)
+bench: $(STAMP) pg-server
 	$(PY) -m pytest benchmarks --benchmark-only -q
+
+# 24 h of plant time in lockstep at 10 ms with a fault every few minutes, both stores, then the
+# historian's size and read-time benchmarks (a simulated year) and the PostgreSQL outage; long
+# (about two hours on 2 cores): outside `make test`. Figures go to gluedose-soak/.
+soak: $(STAMP) pg-server
+	$(PY) benchmarks/historian_soak.py --out gluedose-soak
+	$(PY) benchmarks/historian_size.py --out gluedose-soak
+	$(PY) benchmarks/historian_outage.py --out gluedose-soak
 
 clean:
 	rm -rf $(VENV) gluedose-report .pytest_cache
