@@ -165,7 +165,7 @@ def replay_into_postgres(src: Path, out: Path) -> dict:
             while h.health().backlog > 20_000:
                 time.sleep(0.01)
             if n % 1_000_000 < 10_000:
-                rss, hwm = rss_mb(os.getpid())
+                rss, _hwm = rss_mb(os.getpid())
                 trace.append({"rows": n, "wall_s": round(time.monotonic() - t0, 1),
                               "rss_mb": round(rss, 1)})
                 print(f"  {n:>9} rows  wall {trace[-1]['wall_s']:>6.0f} s  RSS {rss:6.1f} MB",

@@ -13,7 +13,9 @@ One ``samples`` row per loop per period, k = 0, 1, 2, … without gaps (a period
 still gets its row: ``pv`` NULL, ``status`` saying why). ``pv_raw`` is what was read, ``pv`` what
 the controller used; ``t`` = k·period [s]; ``wall`` = Unix time of the write [s]. In SQLite,
 ``samples`` is a ``WITHOUT ROWID`` table: the primary key is the table itself (no second
-B-tree), which is what keeps a row at about 1.15 × its record size on disk.
+B-tree), which is what keeps a row at about 1.15 × its record size on disk. ``archive`` rows
+(≈ 6 kB each) are in a rowid table on purpose: there SQLite splits a large row so that its
+overflow pages are full, where an index B-tree (``WITHOUT ROWID``) leaves half of one empty.
 
 Retention adds (see :mod:`gluedose.historian._retention`)::
 
@@ -50,7 +52,7 @@ CREATE TABLE IF NOT EXISTS audit(
 CREATE TABLE IF NOT EXISTS archive(
     run INTEGER, loop TEXT, k0 INTEGER, k1 INTEGER, t0 REAL, t1 REAL, wall0 REAL, wall1 REAL,
     points INTEGER, seconds INTEGER, data BLOB, agg BLOB,
-    PRIMARY KEY (run, loop, k0)) WITHOUT ROWID;
+    PRIMARY KEY (run, loop, k0));
 CREATE TABLE IF NOT EXISTS runs(run INTEGER PRIMARY KEY, origin TEXT, started REAL);
 """
 
