@@ -11,6 +11,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from gluedose.blocks._status import bit_names
 from gluedose.historian import (
     EVENT_COLUMNS,
     SAMPLE_COLUMNS,
@@ -21,7 +22,6 @@ from gluedose.historian import (
     select,
 )
 from gluedose.historian import export_csv as _export_csv
-from gluedose.blocks._status import bit_names
 
 __all__ = ["EVENT_COLUMNS", "SAMPLE_COLUMNS", "Historian", "export_csv"]
 
