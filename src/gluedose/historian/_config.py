@@ -18,7 +18,7 @@
     cv_applied = 0.5
     sp = 0.0                  # deadband: 0 keeps every change
     late_ms = 1.0             # deadband [ms]
-    wall = 0.01               # [s]
+    wall = 1.0                # [s] (the 1 s aggregates keep each second's first wall time)
 
 The deviation rule: a sample of pure measurement noise (σ) leaves ``±5σ`` around the true value
 with probability 6e-7, so with ``E = 5σ`` the swinging door closes on real movement of the
@@ -45,7 +45,7 @@ METHOD = {"sp": "deadband", "pv": "swinging-door", "pv_raw": "swinging-door",
           "wall": "swinging-door", "mode": "deadband", "status": "deadband"}
 #: Deviations when nothing is known about the signals.
 FALLBACK_DEVIATION = {"sp": 0.0, "pv": 0.01, "pv_raw": 0.01, "cv": 0.01, "cv_applied": 0.01,
-                      "late_ms": 1.0, "wall": 0.01}
+                      "late_ms": 1.0, "wall": 1.0}
 #: Deviations that are 0 by definition (discrete signals are kept exactly).
 EXACT = ("mode", "status")
 _KEYS = {"url", "retain_raw", "retain", "buffer_rows", "plant", "line", "spool", "deviation"}
@@ -76,7 +76,7 @@ def default_deviations(pv_noise_std: float | None, pv_span: float,
     pv = 5.0 * pv_noise_std if pv_noise_std and pv_noise_std > 0 else 0.005 * pv_span
     cv = 0.01 * cv_span
     return {"sp": 0.0, "pv": pv, "pv_raw": pv, "cv": cv, "cv_applied": cv, "late_ms": 1.0,
-            "wall": 0.01}
+            "wall": 1.0}
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

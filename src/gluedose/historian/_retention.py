@@ -51,11 +51,12 @@ _I = {c: i for i, c in enumerate(SAMPLE_COLUMNS)}
 
 
 def pack(arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> bytes:
-    """Named numpy arrays and a JSON header in one zlib blob."""
-    header = {"meta": meta,
-              "arrays": [[name, a.dtype.str, int(a.size)] for name, a in arrays.items()]}
+    """Arrays and a JSON header in one zlib blob (names and dtypes come from the reader's
+    layout, :func:`_layout`: only the sizes are stored)."""
+    header = {"m": meta, "n": [int(a.size) for a in arrays.values()]}
     body = b"".join(np.ascontiguousarray(a).tobytes() for a in arrays.values())
-    return zlib.compress(json.dumps(header).encode("utf-8") + b"\0" + body, 6)
+    return zlib.compress(json.dumps(header, separators=(",", ":")).encode("utf-8") + b"\0"
+                         + body, 6)
 
 
 def unpack(blob: bytes) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -63,13 +64,28 @@ def unpack(blob: bytes) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     raw = zlib.decompress(blob)
     cut = raw.index(b"\0")
     header = json.loads(raw[:cut].decode("utf-8"))
+    meta = header["m"]
     out: dict[str, np.ndarray] = {}
     pos = cut + 1
-    for name, dtype, size in header["arrays"]:
+    for (name, dtype), size in zip(_layout(meta), header["n"], strict=True):
         dt = np.dtype(dtype)
         out[name] = np.frombuffer(raw, dtype=dt, count=size, offset=pos).copy()
         pos += dt.itemsize * size
-    return header["meta"], out
+    return meta, out
+
+
+#: The aggregate blob's arrays after its fixed ones (float32 each).
+_AGG_FIXED = (("s", "<u4"), ("n", "<u4"), ("status", "<u4"), ("mode", "u1"), ("wall", "<f8"))
+
+
+def _layout(meta: dict[str, Any]) -> list[tuple[str, str]]:
+    """Names and dtypes of a blob's arrays, in order (from its kind and its signals)."""
+    if meta.get("kind") == "agg":
+        return [*_AGG_FIXED, *((f"{s}_{a}", "<f4") for s in AGG_SIGNALS for a in AGG_STATS)]
+    out = []
+    for name, _method, _dev in meta["signals"]:
+        out += [(f"{name}.k", "<u4"), (f"{name}.v", "<f8")]
+    return [*out, ("ranges", "<u4")]
 
 
 @dataclass(frozen=True, slots=True)
@@ -126,26 +142,24 @@ def archive_unit(rows: Sequence[Sequence[Any]], config: HistorianConfig) -> Arch
         dev = _T_DEVIATION if name == "t" else config.deviation(name)
         method = METHOD.get(name, "swinging-door")
         idx = compress(kk, x, dev, method)
-        arrays[f"{name}.k"] = (k[idx] - k[0]).astype(np.uint32)
-        arrays[f"{name}.v"] = x[idx]
+        arrays[f"{name}.k"] = (k[idx] - k[0]).astype("<u4")
+        arrays[f"{name}.v"] = x[idx].astype("<f8")
         signals.append([name, method, dev])
         points += int(idx.size)
     gaps = np.flatnonzero(np.diff(k) != 1)
     starts = np.concatenate(([0], gaps + 1))
     ends = np.concatenate((gaps, [k.size - 1]))
     arrays["ranges"] = np.column_stack((k[starts] - k[0], k[ends] - k[0])).astype(
-        np.uint32).ravel()
+        "<u4").ravel()
     data = pack(arrays, {"k0": int(k[0]), "signals": signals, "modes": modes})
     ag = aggregate_seconds(cols["t"], {s: cols[s] for s in AGG_SIGNALS}, status, mode,
                            cols["wall"])
-    agg_arrays: dict[str, np.ndarray] = {"s": (ag.s - ag.s[0]).astype(np.uint32),
-                                         "n": ag.n.astype(np.uint32),
-                                         "status": ag.status.astype(np.uint32),
-                                         "mode": ag.mode.astype(np.uint8),
-                                         "wall": ag.wall.astype(np.float64)}
+    fixed = {"s": ag.s - ag.s[0], "n": ag.n, "status": ag.status, "mode": ag.mode,
+             "wall": ag.wall}
+    agg_arrays = {name: fixed[name].astype(dt) for name, dt in _AGG_FIXED}
     for name in (f"{s}_{a}" for s in AGG_SIGNALS for a in AGG_STATS):
-        agg_arrays[name] = ag.stats[name].astype(np.float32)
-    agg = pack(agg_arrays, {"s0": int(ag.s[0]), "modes": modes})
+        agg_arrays[name] = ag.stats[name].astype("<f4")
+    agg = pack(agg_arrays, {"kind": "agg", "s0": int(ag.s[0]), "modes": modes})
     wall = cols["wall"]
     finite_wall = wall[np.isfinite(wall)]
     return ArchiveUnit(k0=int(k[0]), k1=int(k[-1]), t0=float(cols["t"][0]),

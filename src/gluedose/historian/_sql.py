@@ -267,14 +267,19 @@ class SqlStore:
             if first is None or first[2] is None or not first[2] < cutoff:
                 continue
             t_end = (math.floor(first[1] / UNIT_SECONDS + 1e-9) + 1) * UNIT_SECONDS
-            rows = d.query(f"SELECT {_SAMPLE_SQL} FROM samples "
-                           f"{d.where('run = ?', 'loop = ?', 'k >= ?')} ORDER BY k LIMIT ?",
-                           d.args(run, loop, first[0], UNIT_ROWS + 1))
-            unit = [r for r in rows if r[3] < t_end - 1e-9]
-            later = len(unit) < len(rows)
-            if len(unit) > UNIT_ROWS:
-                unit = unit[:UNIT_ROWS]
-            if len(unit) == UNIT_ROWS:
+            unit: list[tuple[Any, ...]] = []
+            later = False
+            sql = (f"SELECT {_SAMPLE_SQL} FROM samples "
+                   f"{d.where('run = ?', 'loop = ?', 'k >= ?')} ORDER BY k")
+            for rows in d.cursor_rows(sql, d.args(run, loop, first[0]), 4096):
+                for r in rows:
+                    if r[3] >= t_end - 1e-9 or len(unit) >= UNIT_ROWS:
+                        later = True
+                        break
+                    unit.append(r)
+                if later:
+                    break
+            if len(unit) >= UNIT_ROWS:
                 unit = unit[:cut_at_second(unit)]
             if not unit or not (later or run != active_run):
                 continue  # the active run's unit is not complete yet
