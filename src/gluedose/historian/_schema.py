@@ -53,6 +53,7 @@ CREATE TABLE IF NOT EXISTS archive(
     run INTEGER, loop TEXT, k0 INTEGER, k1 INTEGER, t0 REAL, t1 REAL, wall0 REAL, wall1 REAL,
     points INTEGER, seconds INTEGER, data BLOB, agg BLOB,
     PRIMARY KEY (run, loop, k0));
+CREATE INDEX IF NOT EXISTS archive_t ON archive(run, loop, t0);
 CREATE TABLE IF NOT EXISTS runs(run INTEGER PRIMARY KEY, origin TEXT, started REAL);
 """
 
@@ -89,4 +90,5 @@ def pg_schema() -> list[str]:
             k0 BIGINT NOT NULL, k1 BIGINT, t0 DOUBLE PRECISION, t1 DOUBLE PRECISION,
             wall0 DOUBLE PRECISION, wall1 DOUBLE PRECISION, points INTEGER, seconds INTEGER,
             data BYTEA, agg BYTEA, PRIMARY KEY (plant, line, run, loop, k0))""",
+        "CREATE INDEX IF NOT EXISTS archive_t ON archive(plant, line, run, loop, t0)",
     ]

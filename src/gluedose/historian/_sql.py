@@ -434,11 +434,13 @@ class SqlReader:
         w = d.where("run = ?", "loop = ?")
         lo = -math.inf if t_from is None else float(t_from)
         hi = math.inf if t_to is None else float(t_to)
+        # units are in t order and span less than UNIT_SECONDS: t1 >= lo implies
+        # t0 > lo - UNIT_SECONDS, which the (run, loop, t0) index turns into a range
         conds = ["run = ?", "loop = ?"]
         args: list[Any] = [run, loop]
         if math.isfinite(lo):
-            conds.append("t1 >= ?")
-            args.append(lo)
+            conds += ["t0 > ?", "t1 >= ?"]
+            args += [lo - UNIT_SECONDS - 1.0, lo]
         if math.isfinite(hi):
             conds.append("t0 <= ?")
             args.append(hi)
