@@ -95,6 +95,7 @@ def export_csv(reader: HistoryReader, out: str | Path, sel: Selection, *,
     n = 0
     res: dict[str, int] = {}
     n_events = 0
+    names: dict[int, str] = {}  # status word -> its bit names (a run has a handful of words)
     try:
         with Path(out).open("w", newline="", encoding="utf-8") as f:
             w = csv.writer(f)
@@ -112,8 +113,12 @@ def export_csv(reader: HistoryReader, out: str | Path, sel: Selection, *,
                             "other columns; export it with --resolution 1s")
                     si = header.index("status")
                     for row in chunk.rows:
-                        extra = (["|".join(status_names(int(row[si] or 0)))]
-                                 if status_names else [])
+                        extra: list[str] = []
+                        if status_names is not None:
+                            word = int(row[si] or 0)
+                            if word not in names:
+                                names[word] = "|".join(status_names(word))
+                            extra = [names[word]]
                         w.writerow([*("" if v is None else v for v in row), *extra,
                                     chunk.resolution])
                     n += len(chunk.rows)

@@ -187,6 +187,26 @@ class Dialect:
             pass
 
 
+def pairs(d: Dialect, table: str, limit: int | None = None) -> list[tuple[int, str]]:
+    """The (run, loop) pairs of ``table`` in key order: one index seek each.
+
+    (A row-value comparison ``(run, loop) > (?, ?)`` is not a range SQLite seeks on: two
+    single-column seeks are.)
+    """
+    out: list[tuple[int, str]] = []
+    row = d.one(f"SELECT run, loop FROM {table} {d.where()} ORDER BY run, loop LIMIT 1",
+                d.args())
+    while row is not None and (limit is None or len(out) < limit):
+        run, loop = int(row[0]), str(row[1])
+        out.append((run, loop))
+        nxt = d.one(f"SELECT loop FROM {table} {d.where('run = ?', 'loop > ?')} "
+                    "ORDER BY loop LIMIT 1", d.args(run, loop))
+        row = (run, nxt[0]) if nxt is not None else d.one(
+            f"SELECT run, loop FROM {table} {d.where('run > ?')} ORDER BY run, loop LIMIT 1",
+            d.args(run))
+    return out
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split()) or type(exc).__name__
 
@@ -240,18 +260,6 @@ class SqlStore:
                              "(two runtimes with the same plant and line?)")
 
     # -- retention ---------------------------------------------------------------------------
-    def _pairs(self, table: str, limit: int) -> list[tuple[int, str]]:
-        """The first ``limit`` (run, loop) pairs of ``table`` in key order."""
-        d = self.d
-        out: list[tuple[int, str]] = []
-        row = d.one(f"SELECT run, loop FROM {table} {d.where()} ORDER BY run, loop LIMIT 1",
-                    d.args())
-        while row is not None and len(out) < limit:
-            out.append((int(row[0]), str(row[1])))
-            row = d.one(f"SELECT run, loop FROM {table} {d.where('(run, loop) > (?, ?)')} "
-                        "ORDER BY run, loop LIMIT 1", d.args(row[0], row[1]))
-        return out
-
     def maintain(self, now: float, active_run: int) -> bool:
         """One bounded unit: archive the oldest raw unit, or drop the oldest expired rows."""
         cfg = self.config
@@ -261,7 +269,7 @@ class SqlStore:
 
     def _archive_one(self, cutoff: float, active_run: int) -> bool:
         d = self.d
-        for run, loop in self._pairs("samples", 8):
+        for run, loop in pairs(self.d, "samples", 8):
             first = d.one(f"SELECT k, t, wall FROM samples {d.where('run = ?', 'loop = ?')} "
                           "ORDER BY k LIMIT 1", d.args(run, loop))
             if first is None or first[2] is None or not first[2] < cutoff:
@@ -305,7 +313,7 @@ class SqlStore:
     def _expire(self, cutoff: float) -> bool:
         d = self.d
         more = False
-        for run, loop in self._pairs("archive", 4):
+        for run, loop in pairs(self.d, "archive", 4):
             old = d.query(f"SELECT k0 FROM archive {d.where('run = ?', 'loop = ?', 'wall1 < ?')} "
                           "ORDER BY k0 LIMIT 100", d.args(run, loop, cutoff))
             if old:
@@ -359,9 +367,9 @@ class SqlReader:
     def runs(self) -> list[RunInfo]:
         """Every run and loop, in run order."""
         d = self.d
-        pairs = set(self._pairs("samples")) | set(self._pairs("archive"))
+        found = set(pairs(d, "samples")) | set(pairs(d, "archive"))
         out = []
-        for run, loop in sorted(pairs):
+        for run, loop in sorted(found):
             raw0, raw1, ar0, ar1 = self._bounds(run, loop)
             first = ar0 if ar0 is not None else raw0
             last = raw1 if raw1 is not None else ar1
@@ -380,17 +388,6 @@ class SqlReader:
                 faults=int(faults[0]) if faults else 0, plant=scope.get("plant", ""),
                 line=scope.get("line", ""), raw_from=None if raw0 is None else raw0[1],
                 t_end=None if last is None else last[1]))
-        return out
-
-    def _pairs(self, table: str) -> list[tuple[int, str]]:
-        d = self.d
-        out: list[tuple[int, str]] = []
-        row = d.one(f"SELECT run, loop FROM {table} {d.where()} ORDER BY run, loop LIMIT 1",
-                    d.args())
-        while row is not None:
-            out.append((int(row[0]), str(row[1])))
-            row = d.one(f"SELECT run, loop FROM {table} {d.where('(run, loop) > (?, ?)')} "
-                        "ORDER BY run, loop LIMIT 1", d.args(row[0], row[1]))
         return out
 
     # -- spans -------------------------------------------------------------------------------
