@@ -1,7 +1,8 @@
 """The historian writer: a queue the control loop hands periods to, and a thread that stores them.
 
-The control loop calls :meth:`Writer.period` once per period. It appends the row to a queue and
-returns: no lock held for more than an append, no I/O, no exception (a store error shows in
+The control loop calls :meth:`Writer.period` once per period. It stamps the row's ``wall`` (the
+Unix time the runtime wrote it: a row that waits in the buffer through a full disk keeps the
+time of its period), appends it to a queue and returns: no lock held for more than an append, no I/O, no exception (a store error shows in
 :meth:`Writer.health`). The writer thread takes what is queued and writes it in one
 transaction — normally one period, committed as soon as it arrives, so a SIGKILL loses at most
 the period in flight; after a stall, everything that queued up meanwhile, still in order.
@@ -179,9 +180,10 @@ class Writer:
         """Queue one period: its row and its events, written in one transaction."""
         try:
             run = self._run
-            row = [run, str(loop), int(k), float(t), None, _num(sp), _num(pv), _num(pv_raw),
+            wall = self._clock()
+            row = [run, str(loop), int(k), float(t), wall, _num(sp), _num(pv), _num(pv_raw),
                    _num(cv), _num(cv_applied), str(mode), int(status), _num(late_ms)]
-            evs = [[run, None, float(t), None, str(loop), str(kind), str(text)]
+            evs = [[run, None, float(t), wall, str(loop), str(kind), str(text)]
                    for kind, text in events]
         except (TypeError, ValueError) as exc:  # a bad value must not stop the loop
             self._note_error(f"period {k!r} of {loop!r} not recorded: {exc}")
@@ -191,7 +193,7 @@ class Writer:
     def event(self, loop: str, t: float, kind: str, text: str) -> None:
         """Queue an event outside a period (start, stop)."""
         try:
-            ev = [self._run, None, float(t), None, str(loop), str(kind), str(text)]
+            ev = [self._run, None, float(t), self._clock(), str(loop), str(kind), str(text)]
         except (TypeError, ValueError) as exc:
             self._note_error(f"event {kind!r} not recorded: {exc}")
             return
@@ -200,8 +202,8 @@ class Writer:
     def audit(self, user: str, role: str, client: str, target: str, old: str | None,
               new: str | None, result: str) -> None:
         """Queue an audit row; its id, wall and hash are assigned in order by the writer."""
-        row = [None, None, _text(user), _text(role), _text(client), _text(target), _text(old),
-               _text(new), _text(result), None, None]
+        row = [None, self._clock(), _text(user), _text(role), _text(client), _text(target),
+               _text(old), _text(new), _text(result), None, None]
         self._put(_Item(None, [], row), droppable=False, where=("", math.nan))
 
     def health(self) -> HistorianHealth:
@@ -246,7 +248,7 @@ class Writer:
                 text]
 
     def _batch(self, n: int) -> tuple[list[list[Any]], list[list[Any]], list[list[Any]]]:
-        """The rows of the first ``n`` pending items (wall, seq, audit chain set once)."""
+        """The rows of the first ``n`` pending items (seq and the audit chain set once)."""
         wall = self._clock()
         samples: list[list[Any]] = []
         events: list[list[Any]] = []
@@ -260,15 +262,16 @@ class Writer:
                 if ev[1] is None:
                     ev[1] = self._seq
                     self._seq += 1
-                    ev[3] = wall
+                    if ev[3] is None:
+                        ev[3] = wall
                 events.append(ev)
             if item.audit is not None:
                 a = item.audit
                 if a[0] is None:
                     self._audit_id += 1
-                    h = chain_hash(self._audit_id, wall, a[2], a[3], a[4], a[5], a[6], a[7],
+                    h = chain_hash(self._audit_id, a[1], a[2], a[3], a[4], a[5], a[6], a[7],
                                    a[8], self._audit_hash)
-                    a[0], a[1], a[9], a[10] = self._audit_id, wall, self._audit_hash, h
+                    a[0], a[9], a[10] = self._audit_id, self._audit_hash, h
                     self._audit_hash = h
                 audit.append(a)
         return samples, events, audit
