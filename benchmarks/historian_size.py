@@ -216,15 +216,27 @@ def build_year_postgres(year_sqlite: Path, url: str) -> float:
 
 
 def time_history(db: str, out: Path, *args: str) -> dict:
+    """``gluedose history`` as a user runs it, and the same call in a warm process.
+
+    The first figure includes the command line's start (Python and every gluedose module, as
+    ``gluedose --version`` pays too); the second is the historian's share: the selection, the
+    read and the CSV.
+    """
+    argv = ["history", db, "--csv", str(out), *args]
     t0 = time.monotonic()
-    p = subprocess.run([GLUEDOSE, "history", db, "--csv", str(out), *args], check=True,
-                       capture_output=True, text=True)
+    p = subprocess.run([GLUEDOSE, *argv], check=True, capture_output=True, text=True)
     wall = time.monotonic() - t0
     t1 = time.monotonic()
-    subprocess.run([sys.executable, "-c", "import gluedose.cli.__main__"], check=True)
+    subprocess.run([GLUEDOSE, "--version"], check=True, capture_output=True)
     startup = time.monotonic() - t1
-    return {"args": list(args), "wall_s": wall, "python_startup_s": startup,
-            "said": p.stdout.strip()}
+    code = ("import sys, time, contextlib, io; from gluedose.cli.__main__ import main; "
+            "t = time.monotonic(); f = io.StringIO()\n"
+            "with contextlib.redirect_stdout(f): main(sys.argv[1:])\n"
+            "print(time.monotonic() - t)")
+    warm = float(subprocess.run([sys.executable, "-c", code, *argv], check=True,
+                                capture_output=True, text=True).stdout.split()[-1])
+    return {"args": list(args), "command_s": wall, "cli_start_s": startup,
+            "in_process_s": warm, "said": p.stdout.strip()}
 
 
 def main() -> int:
@@ -277,8 +289,9 @@ def main() -> int:
                          str(t_old + 3600), "--resolution", "1s"),
         ]
         for h in res["history_sqlite"]:
-            print(f"  gluedose history (SQLite) {' '.join(h['args'])}: {h['wall_s']:.2f} s "
-                  f"(python+import {h['python_startup_s']:.2f} s): {h['said']}")
+            print(f"  gluedose history (SQLite) {' '.join(h['args'])}: {h['command_s']:.2f} s "
+                  f"(gluedose --version {h['cli_start_s']:.2f} s; in a warm process "
+                  f"{h['in_process_s']:.2f} s): {h['said']}")
         from pg_cluster import PgCluster
 
         with PgCluster(fsync=True) as pg:
@@ -300,7 +313,8 @@ def main() -> int:
             ]
             for h in res["history_postgresql"]:
                 print(f"  gluedose history (PostgreSQL) {' '.join(h['args'])}: "
-                      f"{h['wall_s']:.2f} s: {h['said']}")
+                      f"{h['command_s']:.2f} s (gluedose --version {h['cli_start_s']:.2f} s; "
+                      f"in a warm process {h['in_process_s']:.2f} s): {h['said']}")
         ypath.unlink()
     (out / "size.json").write_text(json.dumps(res, indent=2), encoding="utf-8")
     print(f"wrote {out / 'size.json'}")
