@@ -3,9 +3,10 @@
 The control loop calls :meth:`Writer.period` once per period. It stamps the row's ``wall`` (the
 Unix time the runtime wrote it: a row that waits in the buffer through a full disk keeps the
 time of its period), appends it to a queue and returns: no lock held for more than an append,
-no I/O, no exception (a store error shows in :meth:`Writer.health`). The writer thread takes what is queued and writes it in one
-transaction — normally one period, committed as soon as it arrives, so a SIGKILL loses at most
-the period in flight; after a stall, everything that queued up meanwhile, still in order.
+no I/O, no exception (a store error shows in :meth:`Writer.health`). The writer thread takes
+what is queued and writes it in one transaction — normally one period, committed as soon as it
+arrives, so a SIGKILL loses at most the period in flight; after a stall, everything that queued
+up meanwhile, still in order.
 
 When the store refuses (disk full, file locked, server away) the rows stay in memory, in order,
 and the thread retries with a backoff (50 ms doubling to 1 s); ``failing`` is set so the runtime
