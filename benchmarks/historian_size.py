@@ -244,6 +244,7 @@ def main() -> int:
     ap.add_argument("--out", default="gluedose-soak")
     ap.add_argument("--source", help="an hour of a 10 ms run (history.sqlite)")
     ap.add_argument("--no-year", action="store_true")
+    ap.add_argument("--keep", action="store_true", help="keep (and reuse) OUT/size-work/year.sqlite")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -274,7 +275,7 @@ def main() -> int:
     print("deviation: " + json.dumps(res["deviation"]))
     if not a.no_year:
         ypath = work / "year.sqlite"
-        el = build_year_sqlite(src, archived, ypath)
+        el = 0.0 if a.keep and ypath.exists() else build_year_sqlite(src, archived, ypath)
         ysize = ypath.stat().st_size
         res["year_sqlite"] = {"bytes": ysize, "build_s": el}
         print(f"year (SQLite): {ysize / 2**30:.2f} GiB built in {el:.0f} s")
@@ -315,7 +316,8 @@ def main() -> int:
                 print(f"  gluedose history (PostgreSQL) {' '.join(h['args'])}: "
                       f"{h['command_s']:.2f} s (gluedose --version {h['cli_start_s']:.2f} s; "
                       f"in a warm process {h['in_process_s']:.2f} s): {h['said']}")
-        ypath.unlink()
+        if not a.keep:
+            ypath.unlink()
     (out / "size.json").write_text(json.dumps(res, indent=2), encoding="utf-8")
     print(f"wrote {out / 'size.json'}")
     return 0
