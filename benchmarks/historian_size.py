@@ -244,7 +244,8 @@ def main() -> int:
     ap.add_argument("--out", default="gluedose-soak")
     ap.add_argument("--source", help="an hour of a 10 ms run (history.sqlite)")
     ap.add_argument("--no-year", action="store_true")
-    ap.add_argument("--keep", action="store_true", help="keep (and reuse) OUT/size-work/year.sqlite")
+    ap.add_argument("--keep", action="store_true",
+                    help="keep (and reuse) OUT/size-work/year.sqlite")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
