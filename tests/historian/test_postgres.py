@@ -2,6 +2,7 @@
 the same rows as SQLite, several runtimes into one database, store-and-forward across a server
 stop with nothing lost or doubled, a runtime started while the server is away."""
 
+import itertools
 import time
 
 import numpy as np
@@ -13,6 +14,24 @@ from pg_cluster import PgCluster
 from gluedose.errors import ConfigError
 from gluedose.historian import HistorianConfig, Writer, open_historian, open_reader, verify_audit
 from gluedose.historian._forward import ForwardingStore
+
+_names = itertools.count()
+
+
+@pytest.fixture(scope="module")
+def pg_cluster():
+    cluster = PgCluster()
+    cluster.start()
+    try:
+        yield cluster
+    finally:
+        cluster.cleanup()
+
+
+@pytest.fixture
+def pg_url(pg_cluster):
+    """A fresh database of the module's cluster."""
+    return pg_cluster.create_db(f"t{next(_names)}")
 
 
 def cfg(line="l1", plant="p1", **kw):
