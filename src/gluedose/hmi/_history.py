@@ -45,7 +45,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from gluedose.runtime._historian import export_csv, open_history
+from gluedose.errors import ConfigError
+from gluedose.runtime._historian import export_csv
 
 #: Largest number of trend columns a client may ask for (a 4K screen is 3840 px wide).
 MAX_COLUMNS = 4000
@@ -179,7 +180,11 @@ class SqliteHistory:
             db.close()
 
     def _connect(self) -> sqlite3.Connection:
-        return open_history(self.path)
+        """The historian file, read-only (the runtime writes it; the HMI never does)."""
+        try:
+            return sqlite3.connect(f"file:{self.path}?mode=ro", uri=True, timeout=5.0)
+        except sqlite3.Error as exc:
+            raise ConfigError(f"{self.path}: cannot read the historian: {exc}") from None
 
     def _run(self, db: sqlite3.Connection) -> int:
         if self.run is not None:
