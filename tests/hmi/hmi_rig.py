@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import shutil
 import sqlite3
 import threading
@@ -16,11 +17,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gluedose.hmi import HmiServer, SqliteHistory, StationView
-from gluedose.hmi.demo import RuntimeTap, TapCore
-from gluedose.runtime import CommandInbox, build_settings, run_async
+from gluedose.hmi import HmiServer, StationView
+from gluedose.runtime import build_settings, run_async
 from gluedose.runtime._gateway import Gateway
-from gluedose.security import add_user, load_users
+from gluedose.security import add_user
 
 PASSWORDS = {"viewer": "viewer-pass-1", "op": "operator-pass-1", "eng": "engineer-pass-1",
              "admin": "admin-pass-01"}
@@ -49,22 +49,6 @@ def wait_for(cond: Callable[[], Any], timeout: float = 20.0, what: str = "condit
         if time.monotonic() > end:
             raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
         time.sleep(interval)
-
-
-class DbAudit:
-    """Audit rows into the historian's ``audit`` table (the runtime's part; no hash chain here)."""
-
-    def __init__(self, db: Path) -> None:
-        self.db = db
-        self.lock = threading.Lock()
-
-    def __call__(self, user: str, role: str, client: str, target: str, old: str, new: str,
-                 result: str) -> None:
-        with self.lock, contextlib.closing(sqlite3.connect(self.db, timeout=5.0)) as db:
-            db.execute("INSERT INTO audit(wall, user, role, client, target, old, new, result) "
-                       "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
-                       (time.time(), user, role, client, target, old, new, result))
-            db.commit()
 
 
 class FakeStation:
@@ -104,13 +88,11 @@ def fake_station() -> StationView:
 
 @dataclass
 class Rig:
-    """A running runtime with its HMI."""
+    """A running runtime with its HMI (``gluedose run --hmi``, the runner's own services)."""
 
     out: Path
     hmi: HmiServer
     access: Gateway
-    core: TapCore
-    inbox: CommandInbox
     station: FakeStation
     thread: threading.Thread
     stop: Callable[[], None]
@@ -132,45 +114,38 @@ class Rig:
 
     def close(self) -> None:
         self.stop()
-        self.thread.join(30.0)
-        self.hmi.stop()
+        self.thread.join(60.0)
         if self.thread.is_alive():
             raise RuntimeError("the runtime thread did not stop")
 
 
 def start_rig(out: Path, *, period: float = 0.1, faults: str | None = None,
               users: Path | None = None) -> Rig:
-    """Start the runtime (embedded twin, realtime) and the HMI; return once both serve."""
+    """Start the runtime (embedded twin, realtime) with its HMI; return once both serve."""
     out.mkdir(parents=True, exist_ok=True)
     if users is None:
         users = out / "users.toml"
         for name, pw in PASSWORDS.items():
             add_user(users, name, ROLES[name], pw)
-    settings = build_settings(None, plant="twin", period=period, clock="realtime",
-                              duration=0.0, faults=faults, out=str(out / "run"))
-    inbox = CommandInbox()
-    station = FakeStation(fake_station())
     run_dir = out / "run"
-    run_dir.mkdir(parents=True, exist_ok=True)
-    db = run_dir / "history.sqlite"
-    core = TapCore(inbox, DbAudit(db))
-    gateway = Gateway(core)
-    hmi = HmiServer(gateway, SqliteHistory(db), load_users(users), station=station,
-                    audit_rows=lambda n: audit_rows(db, n))
-    tap = RuntimeTap(core, hmi.publish, pv_unit="kg/min", cv_unit="Hz")
+    settings = build_settings(None, plant="twin", period=period, clock="realtime",
+                              duration=0.0, faults=faults, out=str(run_dir),
+                              hmi="127.0.0.1:0", users=str(users))
+    settings = dataclasses.replace(settings, pv_unit="kg/min", cv_unit="Hz")
+    station = FakeStation(fake_station())
     ready = threading.Event()
     box: dict[str, Any] = {}
     errors: list[BaseException] = []
 
     def on_ready(loop: Any) -> None:
-        tap.attach(loop)
+        box["services"] = loop.services
         ready.set()
 
     def run() -> None:
         async def main() -> dict[str, Any]:
             box["loop"] = asyncio.get_running_loop()
             box["stop"] = stop = asyncio.Event()
-            return await run_async(settings, stop, inbox, on_ready=on_ready)
+            return await run_async(settings, stop, on_ready=on_ready, station=station)
         try:
             box["summary"] = asyncio.run(main())
         except BaseException as exc:
@@ -179,9 +154,8 @@ def start_rig(out: Path, *, period: float = 0.1, faults: str | None = None,
 
     t = threading.Thread(target=run, name="rig-runtime", daemon=True)
     t.start()
-    if not ready.wait(180.0) or errors:
+    if not ready.wait(300.0) or errors:
         raise RuntimeError(f"the runtime did not start: {errors}")
-    hmi.start()
 
     def stop() -> None:
         loop = box.get("loop")
@@ -189,14 +163,8 @@ def start_rig(out: Path, *, period: float = 0.1, faults: str | None = None,
             with contextlib.suppress(RuntimeError):
                 loop.call_soon_threadsafe(box["stop"].set)
 
-    rig = Rig(run_dir, hmi, gateway, core, inbox, station, t, stop, errors)
-    wait_for(lambda: gateway.loop_names(), 20.0, "the loop's first period")
+    svc = box["services"]
+    rig = Rig(run_dir, svc.hmi, svc.gateway, station, t, stop, errors)
+    wait_for(lambda: rig.rows("SELECT count(*) FROM samples")[0][0] > 0
+             if rig.db.exists() else False, 60.0, "the loop's first period")
     return rig
-
-
-def audit_rows(db: Path, limit: int) -> list[dict[str, Any]]:
-    cols = ("id", "wall", "user", "role", "client", "target", "old", "new", "result")
-    with contextlib.closing(sqlite3.connect(f"file:{db}?mode=ro", uri=True)) as c:
-        rows = c.execute(f"SELECT {', '.join(cols)} FROM audit ORDER BY id DESC LIMIT ?",
-                         (limit,)).fetchall()
-    return [dict(zip(cols, r, strict=True)) for r in rows]

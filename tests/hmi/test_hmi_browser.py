@@ -140,7 +140,7 @@ def test_shelved_alarm_shows_reason_and_expiry_and_unshelves(login: Any, rig: Ri
     page.get_by_test_id("unshelve-flow-pv_spike").click()
     row.wait_for(state="detached", timeout=20_000)  # back to normal: off the list
     assert rig.rows("SELECT count(*) FROM events WHERE kind = 'alarm' AND text LIKE "
-                    "'pv_spike shelved low:%(by op: sensor swap)'")[0][0] == 1
+                    "'pv_spike shelved %(by op: sensor swap)'")[0][0] == 1
 
 
 def test_operator_cannot_open_the_recipe_editor_or_write_tuning(login: Any, rig: Rig) -> None:

@@ -139,6 +139,7 @@ class LoopRun:
         self.y_true_served = False
         #: called after each period's row with (loop, output): the OPC UA server and the HMI
         self.listeners: list[Callable[[LoopRun, LoopOutput], None]] = []
+        self.services: Any = None  # the run's OPC UA server and HMI (set by the runner)
 
     # -- start ------------------------------------------------------------------------------
     async def warm_up(self) -> None:

@@ -201,24 +201,26 @@ async def _connect(link: Link, plant: _Plant, s: RunSettings, stop: asyncio.Even
 
 async def run_async(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox | None = None,
                     on_ready: Callable[[LoopRun], None] | None = None, *,
-                    no_disturbance: bool = False, announce: bool = False) -> dict[str, Any]:
+                    no_disturbance: bool = False, announce: bool = False,
+                    station: Any = None) -> dict[str, Any]:
     """Run the loop of ``s`` until its periods ran or ``stop`` is set; return the summary.
 
-    ``announce``: say on stderr what the run is doing while it starts (the CLI).
+    ``announce``: say on stderr what the run is doing while it starts (the CLI). ``station``:
+    a mixing station's view (``station_view()``) for the HMI's mimic.
     """
     out = prepare_out_dir(s.out)
     inbox = inbox or CommandInbox()
     plant = _Plant(s, no_disturbance)
     plant.start()  # the twin's process starts while the controller is designed
     try:
-        return await _run_started(s, stop, inbox, on_ready, plant, out, announce)
+        return await _run_started(s, stop, inbox, on_ready, plant, out, announce, station)
     finally:
         plant.stop()
 
 
 async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
                        on_ready: Callable[[LoopRun], None] | None, plant: _Plant, out: Path,
-                       announce: bool) -> dict[str, Any]:
+                       announce: bool, station: Any) -> dict[str, Any]:
     link = Link(plant.io, timeout=s.io_timeout if s.clock == "realtime" else None,
                 connect_timeout=s.io.connect_timeout, backoff_min=s.io.backoff_min,
                 backoff_max=s.io.backoff_max, drop_after=s.io.drop_after)
@@ -271,7 +273,8 @@ async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
             summary = {"samples": 0, "stopped": "before the plant answered", "wrote": []}
             return summary
         historian = loop.historian = Historian(out / "history.sqlite")
-        services = Services(s, [loop], inbox, historian, out / "history.sqlite")
+        services = loop.services = Services(s, [loop], inbox, historian,
+                                            out / "history.sqlite", station)
         for what in services.start():
             if announce:
                 _say(f"serving the {what}")

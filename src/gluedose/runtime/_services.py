@@ -132,19 +132,22 @@ class Services:
         The run's historian (audit rows, the HMI's trend).
     history_path : Path
         The historian's file (the HMI reads it).
+    station : object, optional
+        The mixing station's view for the HMI's mimic (``station_view()``), when the run has one.
     """
 
     def __init__(self, s: RunSettings, loops: list[LoopRun], inbox: CommandInbox,
-                 historian: Any, history_path: Path) -> None:
+                 historian: Any, history_path: Path, station: Any = None) -> None:
         self.server: Any = None
         self.hmi: Any = None
         self.core: RuntimeCore | None = None
+        self.gateway: Any = None
         if s.serve is None and s.hmi is None:
             return
         from gluedose.runtime._gateway import Gateway
 
         self.core = RuntimeCore(loops, inbox, historian)
-        gateway = Gateway(self.core)
+        self.gateway = gateway = Gateway(self.core)
         users = None
         if s.users is not None:
             from gluedose.security import load_users
@@ -160,7 +163,7 @@ class Services:
 
             host, port = parse_hmi_address(s.hmi)
             self.hmi = HmiServer(gateway, SqliteHistory(history_path, run=historian.run),
-                                 users, host=host, port=port,
+                                 users, host=host, port=port, station=station,
                                  audit_rows=lambda n: _audit_rows(history_path, n))
 
     def start(self) -> list[str]:
