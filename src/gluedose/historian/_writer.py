@@ -96,6 +96,10 @@ class _Item:
         self.rows = (sample is not None) + len(events) + (audit is not None)
 
 
+#: The longest a blocking writer's producer waits for room [s] before a row is dropped.
+BLOCK_LIMIT = 10.0
+
+
 class Writer:
     """The :class:`~gluedose.historian.Historian` over any :class:`Store`.
 
@@ -110,10 +114,16 @@ class Writer:
         simulate a year).
     maintain : bool, optional
         Run retention in idle time (default True).
+    block_when_full : bool, optional
+        A period that finds ``buffer_rows`` held waits for room (at most
+        :data:`BLOCK_LIMIT` s, then it is dropped and counted) instead of being dropped: a
+        lockstep run must not outrun its store.
     """
 
     def __init__(self, store: Store, buffer_rows: int = 100_000, *,
-                 clock: Callable[[], float] = time.time, maintain: bool = True) -> None:
+                 clock: Callable[[], float] = time.time, maintain: bool = True,
+                 block_when_full: bool = False) -> None:
+        self._block = bool(block_when_full)
         self._store = store
         self._clock = clock
         self._buffer_rows = int(buffer_rows)
@@ -160,6 +170,8 @@ class Writer:
     # -- the producer side (control loop, servers): append and return ----------------------
 
     def _put(self, item: _Item, *, droppable: bool, where: tuple[str, float]) -> None:
+        if self._block and droppable:
+            self._wait_for_room(item.rows)
         with self._lock:
             if droppable and self._rows + item.rows > self._buffer_rows:
                 self._overflowed += item.rows
@@ -173,6 +185,18 @@ class Writer:
             if self._items > self._backlog_max:
                 self._backlog_max = self._items
         self._wake.set()
+
+    def _wait_for_room(self, rows: int) -> None:
+        """Wait (bounded) until ``rows`` more fit into the buffer or the writer has failed."""
+        deadline = time.monotonic() + BLOCK_LIMIT
+        while True:
+            with self._lock:
+                if self._rows + rows <= self._buffer_rows or self._failing:
+                    return
+            self._wake.set()
+            if time.monotonic() >= deadline:
+                return
+            time.sleep(0.001)
 
     def period(self, loop: str, k: int, t: float, sp: float | None, pv: float | None,
                pv_raw: float | None, cv: float | None, cv_applied: float | None, mode: str,

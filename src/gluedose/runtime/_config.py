@@ -38,6 +38,9 @@ A CONFIG is recognised by its ``[runtime]`` table (a scenario file has none)::
     [opcua.readback]                 optional: the pump's actual value (a VFD's frequency),
                                      checked against the command (status cv_readback)
     [opcua.y_true] / [opcua.watchdog]  optional diagnostics (the twin serves all three)
+    [historian]                      url = "sqlite:///history.sqlite" | "postgresql://…",
+                                     retain_raw, retain, buffer_rows, plant, line, spool,
+                                     [historian.deviation] (:mod:`gluedose.historian._config`)
     [modbus]     device_id = 1
     [modbus.pv]  address = 0, table = "holding", encoding = "float32", word_order = "big",
                  scale = 1, offset = 0
@@ -54,7 +57,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +66,8 @@ import numpy as np
 from gluedose._tables import TableReader
 from gluedose.blocks._loop import LoopConfig
 from gluedose.errors import ConfigError
+from gluedose.historian import HistorianConfig, default_deviations, parse_historian
+from gluedose.historian._url import parse_url
 from gluedose.runtime._adapters import ADAPTERS, parse_plant
 from gluedose.runtime._faults import FaultSchedule, load_faults
 from gluedose.simulation import Scenario, load_scenario
@@ -75,7 +80,7 @@ PRIORITIES = ("fifo", "nice", "normal")
 _RUNTIME_KEYS = {"scenario", "plant", "controller", "period", "duration", "clock", "speed",
                  "faults", "watchdog", "out", "connect_timeout", "priority", "pv_unit",
                  "cv_unit", "serve", "hmi", "users", "pki", "insecure"}
-_TOP = {"runtime", "controller", "loop", "io"} | {a.table for a in ADAPTERS.values()}
+_TOP = {"runtime", "controller", "loop", "io", "historian"} | {a.table for a in ADAPTERS.values()}
 _LOOP_KEYS = {f.name for f in fields(LoopConfig)} - {"period"}
 _IO_KEYS = {"timeout", "connect_timeout", "backoff_min", "backoff_max", "drop_after"}
 
@@ -121,6 +126,22 @@ class RunSettings:
     users: Path | None = None
     pki: Path | None = None
     insecure: bool = False
+    historian: HistorianConfig = field(default_factory=HistorianConfig)
+
+    @property
+    def history_url(self) -> str:
+        """Where the run's historian writes: ``[historian] url``, default ``DIR/history.sqlite``."""
+        return self.historian.url or str(self.out / "history.sqlite")
+
+    @property
+    def history_is_sqlite(self) -> bool:
+        """The historian is a SQLite file (the HMI's trend and plot.png read it)."""
+        return parse_url(self.history_url)[0] == "sqlite"
+
+    @property
+    def history_file(self) -> Path:
+        """The SQLite file of the historian (only when :attr:`history_is_sqlite`)."""
+        return Path(parse_url(self.history_url)[1])
 
     @property
     def scheme(self) -> str:
@@ -419,6 +440,11 @@ def build_settings(target: str | None, *, plant: str | None = None,
                               "(lockstep reaches the twin in-process)")
     out_dir = Path(out or rel(f_out, must_exist=False) or DEFAULT_OUT)
 
+    hist = _historian_config(top, sc, out_dir, base if source != "<command line>" else None)
+    if (hmi or f_hmi) is not None and hist.url is not None and \
+            parse_url(hist.url)[0] != "sqlite":
+        raise ConfigError(f"{source}: [runtime] hmi needs a SQLite historian (its trend reads "
+                          f"the file); [historian] url is {hist.url!r}")
     svc = _services(serve or f_serve, hmi or f_hmi, users or rel(f_users), pki or
                     rel(f_pki, must_exist=False), f_insecure if insecure is None else insecure)
     loop = _loop_config(sc, per, top, twin=scheme == "twin")
@@ -430,9 +456,31 @@ def build_settings(target: str | None, *, plant: str | None = None,
         period=per, cycles=cycles, clock=clk, speed=spd, faults=schedule, watchdog=wd,
         out=out_dir, loop=loop, io=io, tags=tags, source=source,
         scenario_ref=scenario_ref or DEFAULT_SCENARIO, connect_timeout=conn, priority=prio,
-        pv_unit=f_units[0], cv_unit=f_units[1], **svc,
+        pv_unit=f_units[0], cv_unit=f_units[1], historian=hist, **svc,
     )
     if clk == "realtime" and not settings.io_timeout < per / spd:
         raise ConfigError(f"{source}: [io].timeout ({settings.io_timeout!r} s) must be shorter "
                           f"than the wall period ({per / spd!r} s)")
     return settings
+
+
+def _historian_config(top: TableReader, sc: Scenario, out_dir: Path,
+                      base: Path | None) -> HistorianConfig:
+    """The ``[historian]`` table, its deviations defaulted from the scenario's noise and spans.
+
+    The spool of a PostgreSQL historian defaults to ``DIR/historian-spool.sqlite``.
+    """
+    cfg = parse_historian(top.table("historian"), base)
+    pv_span = max(abs(sc.reference.high), abs(sc.reference.low))
+    a = sc.actuator
+    cv_span = a.u_max - a.u_min if math.isfinite(a.u_max - a.u_min) else 0.0
+    noise = sc.measurement_noise_std
+    defaults = default_deviations(noise, pv_span if pv_span > 0 else 1.0,
+                                  cv_span if cv_span > 0 else 1.0)
+    cfg = cfg.with_defaults(defaults)
+    if cfg.spool is None:
+        cfg = HistorianConfig(url=cfg.url, retain_raw=cfg.retain_raw, retain=cfg.retain,
+                              buffer_rows=cfg.buffer_rows, deviations=cfg.deviations,
+                              plant=cfg.plant, line=cfg.line,
+                              spool=str(out_dir / "historian-spool.sqlite"))
+    return cfg

@@ -1,6 +1,6 @@
 """The runtime's historian: :mod:`gluedose.historian` (a layer below the runtime).
 
-Kept here so the runner's ``Historian(out / "history.sqlite")`` and
+Kept here so the runner's ``Historian(url, config)`` and
 ``gluedose.runtime.export_csv`` stay what they were; the store, its schema, retention and the
 readers live in :mod:`gluedose.historian`.
 """
@@ -37,12 +37,16 @@ class Historian(Writer):
         The ``[historian]`` settings.
     clock : callable, optional
         Wall time [Unix s].
+    block_when_full : bool, optional
+        Wait for room instead of dropping rows when ``buffer_rows`` are held (lockstep: the
+        loop must not outrun the store; bounded, see :class:`~gluedose.historian.Writer`).
     """
 
     def __init__(self, url: str | Path, config: HistorianConfig | None = None, *,
-                 clock: Callable[[], float] = time.time) -> None:
+                 clock: Callable[[], float] = time.time, block_when_full: bool = False) -> None:
         cfg = config or HistorianConfig()
-        super().__init__(open_store(url, cfg, clock=clock), cfg.buffer_rows, clock=clock)
+        super().__init__(open_store(url, cfg, clock=clock), cfg.buffer_rows, clock=clock,
+                         block_when_full=block_when_full)
 
 
 def export_csv(db_path: str | Path, out: str | Path, *, loop: str | None = None,

@@ -120,6 +120,13 @@ class LoopRun:
         self.block.add_alarm(AlarmConfig(id="watchdog", priority="high",
                                          message="the plant's watchdog tripped: pump at its "
                                          "safe value"))
+        self.block.add_alarm(AlarmConfig(id="historian", priority="medium",
+                                         message="historian: rows not stored",
+                                         off_delay=s.loop.alarm_off_delay))
+        self.block.add_alarm(AlarmConfig(id="historian_server", priority="low",
+                                         message="historian: server away, rows spooled locally",
+                                         off_delay=s.loop.alarm_off_delay))
+        self._overflowed = 0
         sig = scenario_signals(sc)
         self._r = sig.r.tolist()
         self._r_clean = sig.r_clean.tolist()
@@ -210,6 +217,25 @@ class LoopRun:
                 events.append(Event("watchdog", "the plant's watchdog cleared"))
             self._watchdog = sample.watchdog
         block.set_condition("watchdog", bool(self._watchdog))
+        self._historian_conditions()
+
+    def _historian_conditions(self) -> None:
+        """Alarms of the historian: rows refused or dropped; the server away (spooling)."""
+        health = getattr(self.historian, "health", None)
+        if health is None:
+            return
+        h = health()
+        dropped = h.overflowed - self._overflowed
+        self._overflowed = h.overflowed
+        failing = h.failing or dropped > 0
+        text = None
+        if failing:
+            text = (f"historian: {dropped} rows dropped (buffer full)" if dropped > 0 else
+                    f"historian: rows not stored: {h.last_error or 'the store refuses them'}")
+        self.block.set_condition("historian", failing, text)
+        self.block.set_condition("historian_server", bool(h.server_error),
+                                 f"historian: server away ({h.server_error}), rows spooled "
+                                 "locally" if h.server_error else None)
 
     def _record(self, out: LoopOutput, sample: PlantSample | None, j: int,
                 late_ms: float | None, events: Iterable[Event]) -> None:

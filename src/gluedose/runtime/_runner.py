@@ -272,9 +272,10 @@ async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
         if not await _connect(link, plant, s, stop, announce):
             summary = {"samples": 0, "stopped": "before the plant answered", "wrote": []}
             return summary
-        historian = loop.historian = Historian(out / "history.sqlite")
-        services = loop.services = Services(s, [loop], inbox, historian,
-                                            out / "history.sqlite", station)
+        historian = loop.historian = Historian(s.history_url, s.historian,
+                                               block_when_full=s.clock == "lockstep")
+        services = loop.services = Services(s, [loop], inbox, historian, s.history_file,
+                                            station)
         for what in services.start():
             if announce:
                 _say(f"serving the {what}")
@@ -321,17 +322,17 @@ async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
 def _finish(summary: dict[str, Any], s: RunSettings, out: Path, loop: LoopRun,
             plant: _Plant) -> None:
     """Write what the run leaves (summary, twin.json of the in-process twin, plot)."""
-    wrote = [out / "history.sqlite"]
-    summary["history"] = str(out / "history.sqlite")
+    wrote = [s.history_file] if s.history_is_sqlite else []
+    summary["history"] = str(s.history_file) if s.history_is_sqlite else s.history_url
     if plant.twin is not None:
         write_json(out / "twin.json", plant.twin.report())
     if (out / "twin.json").exists() and s.plant == "twin":
         wrote.append(out / "twin.json")
     a = s.scenario.actuator
-    if loop.rows >= 2 and plot_run(out / "history.sqlite", loop.historian.run, loop.name,
-                                   loop.rows, f"gluedose run: {s.scenario.name}, "
-                                   f"{loop.controller.kind} ({s.clock})", out / "plot.png",
-                                   (a.u_min, a.u_max)):
+    title = f"gluedose run: {s.scenario.name}, {loop.controller.kind} ({s.clock})"
+    if loop.rows >= 2 and s.history_is_sqlite and \
+            plot_run(s.history_file, loop.historian.run, loop.name, loop.rows, title,
+                     out / "plot.png", (a.u_min, a.u_max)):
         wrote.append(out / "plot.png")
     wrote.insert(1, out / "summary.json")
     summary["wrote"] = [str(p) for p in wrote]
