@@ -38,7 +38,8 @@ def test_the_url_chooses_the_file_relative_to_the_config(tmp_path):
                   '[historian.deviation]\npv = 0.02')
     s = build_settings(cfg)
     assert s.history_file == tmp_path / "data" / "plant.sqlite"
-    assert s.historian.retain_raw == 3600 and s.historian.deviation("pv") == 0.02
+    assert s.historian.retain_raw == 3600
+    assert s.historian.deviation("pv") == 0.02
     assert main(["run", cfg]) == 0
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["history"] == str(tmp_path / "data" / "plant.sqlite")
@@ -57,7 +58,7 @@ def test_without_a_table_the_default_is_the_run_folder(tmp_path):
     assert s.historian.deviation("cv") == pytest.approx(0.01 * (a.u_max - a.u_min))
 
 
-@pytest.mark.parametrize("table, what", [
+@pytest.mark.parametrize(("table", "what"), [
     ('colour = "red"', "colour"),
     ('retain_raw = -1', "retain_raw"),
     ('retain_raw = 7200\nretain = 3600', "retain"),
@@ -69,7 +70,8 @@ def test_a_bad_table_is_one_line_naming_the_key(tmp_path, table, what):
     with pytest.raises(ConfigError) as e:
         build_settings(_config(tmp_path, table))
     msg = str(e.value)
-    assert what in msg and "\n" not in msg
+    assert what in msg
+    assert "\n" not in msg
 
 
 def test_the_hmi_needs_a_sqlite_historian(tmp_path):

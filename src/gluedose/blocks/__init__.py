@@ -6,6 +6,8 @@ unit test. Layer: above ``simulation`` (the loop block drives its ``LoopStep``),
 and ``runtime``.
 """
 
+from typing import TYPE_CHECKING, Any
+
 from gluedose.blocks._alarms import (
     ANNUNCIATED,
     PRIORITIES,
@@ -18,17 +20,32 @@ from gluedose.blocks._alarms import (
     Hysteresis,
     parse_alarm_text,
 )
-from gluedose.blocks._loop import (
-    FAULT_REACTIONS,
-    MODES,
-    Commands,
-    Event,
-    LoopBlock,
-    LoopConfig,
-    LoopOutput,
-    Reading,
-)
 from gluedose.blocks._status import BIT_NAMES, PV_BAD, Status, bit_names
+
+if TYPE_CHECKING:
+    from gluedose.blocks._loop import (
+        FAULT_REACTIONS,
+        MODES,
+        Commands,
+        Event,
+        LoopBlock,
+        LoopConfig,
+        LoopOutput,
+        Reading,
+    )
+
+#: Names of the loop block, imported on first use: the block pulls in the controllers (numba,
+#: scipy), which readers of the status bits and alarms (``gluedose history``) do not need.
+_LOOP_NAMES = ("FAULT_REACTIONS", "MODES", "Commands", "Event", "LoopBlock", "LoopConfig",
+               "LoopOutput", "Reading")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LOOP_NAMES:
+        from gluedose.blocks import _loop
+
+        return getattr(_loop, name)
+    raise AttributeError(f"module 'gluedose.blocks' has no attribute {name!r}")
 
 __all__ = [
     "ANNUNCIATED",

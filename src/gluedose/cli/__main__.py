@@ -3,29 +3,24 @@
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from collections.abc import Sequence
+from types import ModuleType
 
 from gluedose import __version__
-from gluedose.cli import (
-    _audit,
-    _commands,
-    _identify,
-    _reproduce,
-    _runtime,
-    _sweep,
-    _tune,
-    _users,
-)
 from gluedose.errors import GluedoseError
 
-_MODULES = [_commands, _sweep, _reproduce, _identify, _tune, _runtime, _users, _audit]
-try:  # the dosing-line and report commands live in their own modules
-    from gluedose.cli import _line
+#: The command modules, in the order of ``gluedose --help``; each has ``add_parser(sub)``.
+_MODULES = ["_commands", "_sweep", "_reproduce", "_identify", "_tune", "_runtime", "_history",
+            "_users", "_audit", "_line"]
+#: Commands whose module is light to import (no numba, scipy or matplotlib): parsed alone, so
+#: ``gluedose history`` answers in well under a second.
+_LIGHT = {"history": "_history", "audit": "_audit", "users": "_users"}
 
-    _MODULES.append(_line)
-except ImportError:  # pragma: no cover - only while a module is not yet part of the tree
-    pass
+
+def _module(name: str) -> ModuleType:
+    return importlib.import_module(f"gluedose.cli.{name}")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -35,22 +30,24 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full parser with every subcommand."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The full parser with every subcommand (``only``: that command module alone)."""
     parser = _Parser(
         prog="gluedose",
         description="Glue dosing control: the paper's improved ADRC, baselines, honest benchmarks.",
     )
     parser.add_argument("--version", action="version", version=f"gluedose {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for module in _MODULES:
-        module.add_parser(sub)
+    for name in [only] if only is not None else _MODULES:
+        _module(name).add_parser(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script and ``python -m gluedose``."""
-    args = build_parser().parse_args(argv)
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    light = _LIGHT.get(args_list[0]) if args_list else None
+    args = build_parser(light).parse_args(args_list)
     try:
         return int(args.func(args))
     except GluedoseError as exc:
