@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench bench-busy soak pg-server clean chromium
+.PHONY: install demo test lint docs bench bench-busy soak pg-server clean chromium
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -41,6 +41,12 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
 	$(VENV)/bin/mypy
 
+# The documentation site (docs/ and the docstrings) into site/; --strict: any warning fails.
+# The generated tables and figures come from the code first (scripts/docs_figures.py).
+docs: $(STAMP)
+	$(PY) scripts/docs_figures.py
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
+
 bench: $(STAMP) chromium pg-server
 	$(PY) -m pytest benchmarks --benchmark-only -q
 
@@ -58,4 +64,4 @@ soak: $(STAMP) pg-server
 	$(PY) benchmarks/historian_outage.py --out gluedose-soak
 
 clean:
-	rm -rf $(VENV) gluedose-report .pytest_cache
+	rm -rf $(VENV) gluedose-report .pytest_cache site docs/generated

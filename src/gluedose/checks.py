@@ -3,7 +3,7 @@
 ``check_controller(factory)`` verifies what the engines and the runtime rely on: reset is
 equivalent to a fresh object, output is deterministic, NaN/Inf is rejected before any state
 changes, finite input gives finite output, and ``track`` is honoured. ``check_bumpless`` checks
-the manual → auto transfer of shared/DESIGN.md §6.
+the manual → auto transfer of docs/runtime.md.
 """
 
 from __future__ import annotations
@@ -97,7 +97,7 @@ def check_bumpless(
     dt: float,
     manual_time: float = 60.0,
 ) -> float:
-    """Raise :class:`ContractViolation` unless manual → auto is bumpless (DESIGN.md §6).
+    """Raise :class:`ContractViolation` unless manual → auto is bumpless (docs/runtime.md).
 
     Every sample of a manual stretch of ``manual_time`` seconds calls ``update(pv, sp)`` (output
     discarded) and ``track(u_manual, manual=True)`` with the PV steady at the setpoint; the first

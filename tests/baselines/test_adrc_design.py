@@ -1,4 +1,4 @@
-"""Kind ``adrc`` designed from every model class (shared/DESIGN.md §7).
+"""Kind ``adrc`` designed from every model class (docs/design.md: model classes).
 
 Facts checked: the plant-scale design is the bandwidth rule of the module docstring
 (ω_c = min(16/T, 0.75/τ) = 0.2 rad/s, ω_o = 2ω_c, b0 = 0.01578); the linear core used by the

@@ -1,11 +1,11 @@
 """SIMC numbers for the paper's Eq. (4) plant and the published rule of every model class.
 
 Expected values: Skogestad (2003) rules applied by hand to the poles −0.0809, −0.1951
-(τ1 = 12.366 s, τ2 = 5.125 s, θ = 3.73 s); the same figures are listed in shared/DESIGN.md §1:
+(τ1 = 12.366 s, τ2 = 5.125 s, θ = 3.73 s); the same figures are listed in docs/paper.md (facts):
 PI Kc = 1.186, τI = 14.93 s; series PID Kc = 1.658, τI = 12.37 s, τD = 5.12 s;
 Smith + PI on the delay-free part Kc = 2.913, τI = 14.93 s.
 
-The other classes (shared/DESIGN.md §7) against the formulas of S. Skogestad, J. Process Control
+The other classes (docs/design.md) against the formulas of S. Skogestad, J. Process Control
 13 (2003) 291-309, Table 1 and §4 (τc = θ unless given):
 first order       Kc = τ1/(k(τc+θ)),      τI = min(τ1, 4(τc+θ))
 integrating       Kc = 1/(k'(τc+θ)),      τI = 4(τc+θ),   τD = τ2 (with a lag)

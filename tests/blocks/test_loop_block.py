@@ -1,4 +1,4 @@
-"""The loop block, every case without any network (shared/DESIGN.md §6 modes, reactions, bits).
+"""The loop block, every case without any network (docs/runtime.md: modes, reactions, bits).
 
 A recording controller stands in where the test is about *which* call the block makes; the
 real kinds where it is about what the loop does.

@@ -1,4 +1,4 @@
-"""The command line as a user meets it: outputs of DESIGN.md §5 and one-line errors."""
+"""The command line as a user meets it: outputs of docs/design.md (outputs) and one-line errors."""
 
 import csv
 import json

@@ -1,4 +1,4 @@
-"""Bumpless manual → auto transfer of every registered kind (shared/DESIGN.md §6).
+"""Bumpless manual → auto transfer of every registered kind (docs/runtime.md).
 
 After at least 60 s of ``update(pv, sp)`` + ``track(U, manual=True)`` with the PV steady at the
 setpoint, the first automatic ``update`` returns U within 1e-3 of the actuator span — for any U

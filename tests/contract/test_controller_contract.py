@@ -1,4 +1,4 @@
-"""Every registered controller kind obeys the protocol (shared/DESIGN.md §3)."""
+"""Every registered controller kind obeys the protocol (docs/design.md (architecture))."""
 
 import numpy as np
 import pytest

@@ -1,6 +1,6 @@
 """The paper's compound controller (TD + NNSO + SMC, kind ``paper-compound``) on its own scale.
 
-Facts from shared/DESIGN.md §1, each checked by a closed-loop run of the built-in scenarios:
+Facts of docs/paper.md, each checked by a closed-loop run of the built-in scenarios:
 with the paper's §4 parameters the loop is stable on the Eq. (5)/(6) model (paper-scale) but
 needs |u| of millions; it diverges on the true dead-time plant (delay margin ≈ 10 ms against
 3.73 s); the printed signs of Eq. (33) diverge within a fraction of a second; the forward-Euler

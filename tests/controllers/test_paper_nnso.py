@@ -5,7 +5,7 @@
 * The forward-Euler form takes its innovation at the newest sample and so leads the plant by
   one sample: x̂1 = x1 + h·x2 + O(h²).
 * With the paper's numbers (ρ = 100, η = 300, κ = 600, ε = 0.001) the network is inert:
-  shared/DESIGN.md §1 bounds |f̂| by (η/κ)ε³‖σ‖² ≈ 4.5e-9.
+  docs/paper.md (facts) bounds |f̂| by (η/κ)ε³‖σ‖² ≈ 4.5e-9.
 * With NON_INERT_NN_PARAMS (normalised law, third output injected, current estimator, exact
   model) f̂ follows a constant input disturbance d: f = b·d in Eq. (6) terms.
 """
@@ -103,7 +103,7 @@ def test_current_estimator_maps_the_continuous_observer_poles(h):
 
 
 def test_paper_width_makes_every_gaussian_nearly_one():
-    """ρ = 100 and centres in [−6, 6]: on the operating range all σ_j ≈ 1 (DESIGN §1)."""
+    """ρ = 100 and centres in [−6, 6]: on the operating range all σ_j ≈ 1 (docs/paper.md: facts)."""
     sigma = np.zeros(9)
     centres = np.array(PAPER_CENTRES)
     for xh in ([0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [10.0, 5.0, -5.0]):
@@ -142,7 +142,7 @@ def test_non_inert_set_follows_a_constant_input_disturbance():
     )
     res, f = record_fhat(sc, NON_INERT_NN_PARAMS)
     assert res.diverged_at is None
-    f_true = MODEL.b * res.d  # input-equivalent disturbance: f = b·d (DESIGN §2)
+    f_true = MODEL.b * res.d  # input-equivalent disturbance: f = b·d (docs/paper.md: reading)
     size = MODEL.b * 5.0
     before, after = res.t < 3.0, res.t > 3.5
     assert np.max(np.abs(f[before])) < 1e-3 * size

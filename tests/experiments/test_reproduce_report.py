@@ -49,7 +49,7 @@ def test_every_number_in_the_report_is_read_from_metrics_json(report):
 
 
 def test_findings_state_what_the_paper_s_controller_does(report):
-    """shared/DESIGN.md §1: stable on its model with |u| ~ 1e6, diverges on the true plant, the
+    """docs/paper.md (facts): stable on its model with |u| ~ 1e6, diverges on the true plant, the
     NN estimates almost nothing; with pump limits a relay limit cycle."""
     _, doc, page = report
     f = doc["findings"]

@@ -1,4 +1,4 @@
-"""Reading step tests: CSV and the historian of shared/DESIGN.md §6, and every bad-data case.
+"""Reading step tests: CSV and the historian of docs/runtime.md, and every bad-data case.
 
 Bad data must be a ConfigError with one line that says what is wrong (the CLI turns it into
 exit status 2): too short, no excitation, NaN rows, time not increasing or not regular,

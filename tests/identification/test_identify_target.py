@@ -1,7 +1,7 @@
 """Issue 12 target: Eq. (4) from a 10-minute step test with plant-scale-noise's flowmeter.
 
 Eq. (4): 0.01578/(s² + 0.276 s + 0.01578)·e^(−3.73 s), time constants 12.37 s and 5.12 s
-(shared/DESIGN.md §1). The test: the pump command steps from the operating point u0 = 10 by +5
+(docs/paper.md: facts). The test: the pump command steps from the operating point u0 = 10 by +5
 at t = 60 s, 600 s at 10 ms (60 000 samples), flowmeter noise σ = 0.01 drawn by the scenario's
 own generator. Target: gain and time constants within 5 %, dead time within 0.05 s (and the
 class found by ``auto``).

@@ -2,7 +2,7 @@
 
 Where the reference values come from:
 
-* LP bound of the pump limits on plant-scale, 479 (shared/DESIGN.md §1): the IAE that the five
+* LP bound of the pump limits on plant-scale, 479 (docs/paper.md: facts): the IAE that the five
   reference edges cost at least with u in [−15, 35]; an IAE below 490 means a bug.
 * Targets of issue 6: plant-scale IAE <= 0.85 x the best of pi-simc, pid-simc, smith-pi, servo
   overshoot <= 1 %, TV(u) <= 3 x pi-simc's; plant-scale-noise <= 1 % of samples on a pump limit,
@@ -14,7 +14,7 @@ Where the reference values come from:
   with the input and its slope), for real, complex and integrating poles.
 * LP bounds of one reference edge with the pump limits and a rate limit of 5 units/s (issue 15),
   from rest, without overshoot, input held over 0.05 s: 124.85 rising (0 → 10), 128.61 falling.
-* Model classes of shared/DESIGN.md §7 (issue 12): the built-in scenarios foptd, soptd-complex and
+* Model classes (docs/design.md, issue 12): the built-in scenarios foptd, soptd-complex and
   integrating; targets overshoot <= 2 % and a stable verdict.
 """
 
@@ -417,7 +417,7 @@ def test_bumpless_start_of_an_integrating_model():
 @pytest.mark.parametrize("name", ["plant-scale-vfd", "foptd", "integrating"])
 def test_batch_engine_gives_the_scalar_numbers_on_the_new_laws(name):
     """Rate-limited surface (with flowmeter noise), first-order and integrating laws: the batch
-    engine runs the same compiled kernel, bit for bit (shared/DESIGN.md §3)."""
+    engine runs the same compiled kernel, bit for bit (docs/design.md (architecture))."""
     from gluedose.simulation._batch import BatchCase, simulate_batch
 
     sc = load_scenario(name).override("run.duration", 40.0).override("measurement.noise_std",

@@ -6,7 +6,7 @@ Reference values:
   (Franklin, Powell & Emami-Naeini, Feedback Control of Dynamic Systems, §3.4). Near the peak
   |y''| ≤ ω_n², so the best sample is within ω_n²·(dt/2)²/2 of the true peak;
 - plant-scale dead-time bound: 5 edges of size 10 and τ = 3.73 s give Σ|Δr|·τ = 186.5
-  (shared/DESIGN.md §1; edges and τ read from src/gluedose/scenarios/plant-scale.toml).
+  (docs/paper.md (facts); edges and τ read from src/gluedose/scenarios/plant-scale.toml).
 """
 
 import math

@@ -1,8 +1,8 @@
-"""compute_metrics: the metrics.json record of shared/DESIGN.md §5, from SimulationResult arrays.
+"""compute_metrics: the metrics.json record (docs/design.md: outputs) from SimulationResult arrays.
 
 Expected values are the metric functions applied to the same arrays (tested on their own in
 test_metrics_integral.py and test_metrics_step.py), plus the plant-scale bound 186.5 of
-shared/DESIGN.md §1.
+docs/paper.md (facts).
 """
 
 import json

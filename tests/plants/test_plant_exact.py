@@ -57,7 +57,7 @@ def test_output_stays_zero_during_the_dead_time(tau, dt):
 
 
 def test_dc_gain_and_paper_approx_expansion():
-    """Eq. (5) expansion: s³ + 0.5440965 s² + 0.0897746 s + 0.0042306 (shared/DESIGN.md §1)."""
+    """Eq. (5) expansion: s³ + 0.5440965 s² + 0.0897746 s + 0.0042306 (docs/paper.md: facts)."""
     m = LinearModel(PAPER_NUM, PAPER_DEN, 3.73)
     assert m.dc_gain == pytest.approx(1.0)
     approx = m.with_first_order_delay()

@@ -1,4 +1,4 @@
-"""Bumpless manual → auto through the loop block, for every kind (DESIGN §6).
+"""Bumpless manual → auto through the loop block, for every kind (docs/runtime.md).
 
 After ≥ 60 s of manual at output U with the PV steady at the setpoint, the first automatic
 output is U within 1e-3 of the actuator span. The plant is the twin in lockstep (plant-scale,

@@ -136,11 +136,11 @@ def test_derived_limits_are_what_the_pump_can_reach():
 
 
 def test_the_readme_configs_are_valid(tmp_path):
-    """The two tag-map examples of README "Run it on a plant" parse (no connection is made)."""
+    """The two tag-map examples of the commissioning guide parse (no connection is made)."""
     from pathlib import Path
 
-    text = (Path(__file__).parents[2] / "README.md").read_text()
-    section = text.split("## Run it on a plant", 1)[1].split("\n## ", 1)[0]
+    text = (Path(__file__).parents[2] / "docs" / "commissioning.md").read_text()
+    section = text.split("## 4. Run it on a PLC", 1)[1].split("\n## ", 1)[0]
     blocks, current = [], None
     for line in section.splitlines():
         if line.strip() == "[runtime]":

@@ -1,5 +1,5 @@
 """Fault injection over the real I/O path: a twin process, the runtime process, loopback, BOTH
-protocols (shared/DESIGN.md §6, issue 11 item 7).
+protocols (docs/runtime.md, issue 11 item 7).
 
 Each test asserts, from the historian: the status bits during the fault, the output never
 outside its limits, no gap in k, the return to auto after recovery without a bump, and the

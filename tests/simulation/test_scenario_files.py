@@ -44,7 +44,7 @@ def test_builtins_load(name):
 
 
 def test_plant_scale_figures():
-    """The plant-scale figures of shared/scenarios/plant-scale.toml."""
+    """The plant-scale figures of src/gluedose/scenarios/plant-scale.toml."""
     sc = load_scenario("plant-scale")
     assert (sc.run.dt, sc.run.duration, sc.run.steps) == (0.01, 400.0, 40000)
     assert sc.plant_model.dead_time == 3.73

@@ -7,8 +7,9 @@ outputs and events back; :meth:`LoopBlock.finish` takes the outcome of the write
 no socket, no clock: every case below is a plain unit test. The sample step inside is the
 core's :class:`~gluedose.simulation.LoopStep` (update → bad-output policy → actuator → track);
 the block only decides *which* of its calls runs and with which output. Nothing here is specific
-to a flow loop: the runtime's loop and the dosing line's two layer loops are this block, each
-with its own :class:`LoopConfig`.
+to a flow loop, but today only the runtime's loop (``gluedose run``) is this block: the dosing
+line's two layer loops (:mod:`gluedose.line`) call ``LoopStep`` directly, without modes, PV
+validation or fault reactions.
 
 Modes (PID_Compact's states)
 ----------------------------

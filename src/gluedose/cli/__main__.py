@@ -11,6 +11,7 @@ from gluedose.cli import (
     _audit,
     _commands,
     _identify,
+    _line,
     _reproduce,
     _runtime,
     _sweep,
@@ -19,13 +20,7 @@ from gluedose.cli import (
 )
 from gluedose.errors import GluedoseError
 
-_MODULES = [_commands, _sweep, _reproduce, _identify, _tune, _runtime, _users, _audit]
-try:  # the dosing-line and report commands live in their own modules
-    from gluedose.cli import _line
-
-    _MODULES.append(_line)
-except ImportError:  # pragma: no cover - only while a module is not yet part of the tree
-    pass
+_MODULES = [_commands, _sweep, _reproduce, _identify, _tune, _runtime, _users, _audit, _line]
 
 
 class _Parser(argparse.ArgumentParser):

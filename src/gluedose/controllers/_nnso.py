@@ -9,7 +9,7 @@ References
 .. [FPW98] G. F. Franklin, J. D. Powell, M. Workman, *Digital Control of Dynamic Systems*,
    3rd ed., §8.2.2: the current estimator.
 
-Symbols (reading of shared/DESIGN.md §2)
+Symbols (the reading of docs/paper.md)
 ----------------------------------------
 ===========  ==========================================================================
 x̂ = xh       state estimate [x1, x2, x3] = [y, ẏ, ÿ] of the Eq. (6) model (n = 3)

@@ -1,6 +1,6 @@
 """The controller protocol and the thin shell every kernel-based controller lives in.
 
-Protocol (shared/DESIGN.md §3 and §6): ``reset()``; ``update(measurement, setpoint) -> u`` (one
+Protocol (docs/concepts.md): ``reset()``; ``update(measurement, setpoint) -> u`` (one
 sample, time from the config's dt, no clock); ``track(u_applied, manual=False)`` tells the
 controller what the actuator really did (saturation, rate limit, manual mode) — the anti-windup
 and bumpless-transfer hook; ``signals()`` names the controller's internal signals after the last

@@ -23,7 +23,7 @@ k_sw, φ      switching gain [units of ṡ] and boundary-layer half-width [units
              is Eq. (33) as printed (a proportional reaching law, no switching term)
 ===========  ==========================================================================
 
-Reading (shared/DESIGN.md §2). Eq. (32) defines the error as state minus reference, but
+Reading (docs/paper.md: reading). Eq. (32) defines the error as state minus reference, but
 Eq. (33) prints the estimated errors as reference minus estimate and leaves a(x̂) out. Only the
 sign of Eq. (32) together with the compensation of a(x̂) makes the nominal loop obey
 ṡ = −kg·s (differentiate Eq. 32 along Eq. 6): that is the default (:func:`smc_law`). With the

@@ -20,7 +20,7 @@ h0           fhan filter factor [s], h0 >= h (fhan's linear zone has time consta
 ===========  ==========================================================================
 
 Every step kernel works on a state slice ``v = [v1, v2]`` in place and returns ``acc``, the
-acceleration it applied over the step. The controllers use y⃛d = 0 (shared/DESIGN.md §2).
+acceleration it applied over the step. The controllers use y⃛d = 0 (docs/paper.md: reading).
 
 Discretisation of Eq. (8) (:func:`td_sign_step`): forward Euler, the sign law evaluated at
 t_k and held over the step. Near the target the switching curve is crossed every sample, so

@@ -28,7 +28,7 @@ def evaluate(
     params: dict[str, Any] | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> ControllerRun:
-    """Main run + clean servo run of one controller, with every metric of DESIGN.md §5."""
+    """Main run + clean servo run of one controller, with every metric of metrics.json."""
     ctrl = controller_for(scenario, kind, params)
     servo_ctrl = controller_for(scenario.without_disturbance_and_noise(), kind, params)
     main = simulate(scenario, controller=ctrl, progress=progress)

@@ -91,7 +91,7 @@ class HistoryReader(Protocol):
     """What the HMI reads of the history."""
 
     def window(self, loop: str, t0: float, t1: float, columns: int) -> Window:
-        """Samples of ``loop`` in [t0, t1] [s], decimated to ``columns`` (module docstring)."""
+        """Samples of ``loop`` in [t0, t1] (s), decimated to ``columns`` (module docstring)."""
 
     def export_csv(self, loop: str, t0: float, t1: float, out: Path) -> int:
         """Write the raw samples of the window as CSV; return the row count."""
@@ -204,7 +204,7 @@ class SqliteHistory:
         return self._period[key]
 
     def window(self, loop: str, t0: float, t1: float, columns: int) -> Window:
-        """Samples of ``loop`` in [t0, t1] [s], decimated to ``columns`` (module docstring)."""
+        """Samples of ``loop`` in [t0, t1] (s), decimated to ``columns`` (module docstring)."""
         columns = max(1, min(int(columns), MAX_COLUMNS))
         db = self._connect()
         try:

@@ -47,7 +47,7 @@ m = :data:`WHITENESS_LAGS` lags [LB78], against χ²(m); ``white`` is p ≥ 0.05
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -555,12 +555,3 @@ def simulate_model(model: LinearModel, u: Any, dt: float, u0: float = 0.0,
     zoh_response(plant.params, plant.initial_state(), v, out)
     return out + y0
 
-
-def parameter_errors(result: IdentificationResult, truth: Mapping[str, float]
-                     ) -> dict[str, float]:
-    """Relative error of each parameter against ``truth`` (absolute where truth is 0)."""
-    out = {}
-    for k, v in truth.items():
-        est = result.parameters[k]
-        out[k] = abs(est - v) / abs(v) if v != 0.0 else abs(est)
-    return out

@@ -112,11 +112,6 @@ class ContinuousPlant:
         """Copy of the state vector x."""
         return np.array(self._x)
 
-    @property
-    def delayed_input(self) -> float:
-        """w(t) = v(t − τ), the input acting on the plant now."""
-        return self._w
-
     # -- transition matrices ----------------------------------------------------------------
     def _blocks(self, h: int) -> tuple[list[list[float]], list[float]]:
         got = self._cache.get(h)

@@ -111,7 +111,7 @@ class LinearModel:
     def structure(self) -> ModelStructure:
         """The model factored into gain, integrators, real lags and oscillating pairs.
 
-        See :class:`ModelStructure`; the class names are those of shared/DESIGN.md §7.
+        See :class:`ModelStructure`; the class names are those of docs/design.md (model classes).
         """
         return model_structure(self)
 

@@ -46,8 +46,11 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
         "<i>Algorithms</i> 12 (2019) 259, on the paper's own delay-free third-order model "
         "(scenario <code>paper-scale</code>), then the same controllers on the real plant "
         "(the exact 3.73 s dead time of Eq. (4), pump limits, flowmeter noise) against SIMC PI/PID "
-        "and a Smith predictor. Every number on this page is read from "
-        "<code>metrics.json</code> beside it."
+        "and a Smith predictor. Every measured number on this page is read from "
+        "<code>metrics.json</code> beside it; the text also quotes fixed figures that are not "
+        "measured in this run: the scenarios' constants (the 3.73 s dead time, the line's "
+        "20–24 s transport lead), the robustness box (±30 %, ±20 %) and the ≈ 1.4 ms "
+        "forward-Euler limit of the paper's gains (this run checks one step, 2 ms)."
         + (" <b>Fast mode</b>: plant-scale runs shortened to 160 s." if doc.get("fast") else "")
         + "</p>"
     )

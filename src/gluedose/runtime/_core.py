@@ -2,9 +2,10 @@
 
 The runtime never re-implements the sample step: every period goes through the core's
 :class:`~gluedose.simulation.LoopStep` (update → bad-output policy → actuator → track), the one
-the scalar engine uses; the batch engine shares its output policy (``output_step``) inside its
-compiled loop. The loop block only chooses which of its calls runs (``auto``, ``manual``,
-``hold``) and with which output.
+the scalar engine uses. The batch engine does not use ``LoopStep``: its compiled loop calls the
+same pieces (``output_step``, ``track_applied``, the plant kernels) in ``LoopStep``'s order
+(:mod:`gluedose.simulation._batch`). The loop block only chooses which of ``LoopStep``'s calls
+runs (``auto``, ``manual``, ``hold``) and with which output.
 """
 
 from __future__ import annotations

@@ -68,7 +68,7 @@ class SimulationResult:
         return self.diverged_at is not None
 
     def columns(self) -> dict[str, np.ndarray]:
-        """The CSV columns of shared/DESIGN.md §5, in order."""
+        """The CSV columns of docs/design.md (outputs), in order."""
         return {
             "t": self.t,
             "r": self.r,

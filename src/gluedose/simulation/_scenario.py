@@ -1,4 +1,4 @@
-"""Scenario files (TOML, shared/DESIGN.md §4): parsing, validation, built-in scenarios.
+"""Scenario files (TOML; docs/design.md): parsing, validation, built-in scenarios.
 
 Tables and keys::
 

@@ -48,7 +48,7 @@ controller's model when the scenario simulates it (plant kind ``"transfer-functi
   δ_c = Y/10: below a tenth of the output scale the NLSEF is exactly the bandwidth design.
 * ESO: linear; ``eso = "fal"`` uses Han's exponents 1, 1/2, 1/4, 1/8 with δ_o = 0.01·Y.
 
-Design from every model class (shared/DESIGN.md §7). The rule above is the rule for dead-time
+Design from every model class (docs/design.md). The rule above is the rule for dead-time
 models whose delay-free part is second order with real poles (plant-scale: its results are
 pinned) or integrating (the ``integrating`` scenario settles with it, 15 % overshoot), and
 higher orders. For the two classes where it fails, measured on their built-in scenarios, the

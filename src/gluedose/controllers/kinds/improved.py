@@ -41,292 +41,51 @@ Structure (one sample; kernels in brackets)
           (surface_smc_law; rate_limited_law behind a VFD ramp;
            first_order_law for a first-order model)
 
-The paper's three parts are kept — a TD that shapes the setpoint, an NN-augmented observer of
-the state and the total disturbance, a sliding-mode law — and each is changed where the true
-plant (Eq. 4 with an exact 3.73 s dead time, pump limits u ∈ [−15, 35], a VFD ramp, a noisy
-flowmeter and a noisy setpoint) requires it:
+The paper's three parts are kept and each is changed where the true plant (Eq. 4 with an exact
+3.73 s dead time, pump limits, a VFD ramp, a noisy flowmeter and setpoint) requires it. The
+reasoning and the measurements behind every rule (results by issue, the searches done, the
+limits) are in the documentation, page docs/controllers/improved.md.
 
-1. **Model: the plant with its dead time, not Eq. (5)/(6).** [P] designs for Eq. (5), where the
-   delay is a first-order lag; its observer then has a delay margin of ≈ 10 ms against 3.73 s
-   (shared/DESIGN.md §1). Here the controller's model is used in phase variables,
-   ÿ = −a0·y − a1·ẏ + b·(u(t − θ) + d) (second order: real lags, a complex pair, or a pole at 0)
-   or ẏ = −a0·y + b·(u(t − θ) + d) (first order), for every model class of shared/DESIGN.md §7.
-   A model of higher order with real poles is reduced to two poles by the half rule [S03]
-   (exact for Eq. 4; an integrator is kept and the rest reduced to one lag); a higher order with
-   complex poles, an unstable pole, two integrators or zeros are refused in one line naming
-   the class (:func:`reduced_model`).
-2. **Observer fed the delayed applied input, in predictor form.** Every observer integrates the
-   *applied* input delayed by its dead time, exactly (the ZOH plant kernels of
-   :mod:`gluedose.plants` with the fractional delay) [ZG14]; its extended state d̂ is an
-   integrating input disturbance, so a constant disturbance leaves no offset. The law acts on
-   the prediction one dead time ahead, x0 + e^(Aθ)·ζ + ∫e^(As)ds·B·d̂ — a Smith predictor
-   whose correction is the observer state [NC07] — so the loop the law sees has no dead time.
-3. **NN: a network of candidate plants instead of an RBF of the state.** The plant is known to
-   ±20 % in gain and lags and ±30 % in dead time, and which plant it is must be known within
-   ≈ 3 s of its first response (analysis below): no gradient law on the weights of an RBF of x̂
-   separates a delay error from a gain error in that time, and [P]'s is inert in any case
-   (|f̂| ≈ 4.5e−9, shared/DESIGN.md §1). The hidden units are 75 complete observers of the
-   candidates (gain × 0.8/1/1.2, lags × 0.8 … 1.2 in 5 steps, dead time × 0.7 … 1.3 in 5
-   steps); a unit's Gaussian activation exp(−N·J_j/2s²) of its forgotten residual energy J_j is
-   the likelihood of multiple-model estimation [M65] (a probabilistic neural network in the
-   reading of Specht 1990); the output is the unit chosen by the rule below. Learning is gated
-   to setpoint transitions, where the excitation is known and dominates; between them the J_j
-   are frozen, so a load disturbance (which every unit explains through its own d̂) teaches
-   nothing. Selection [NB97]: outside transitions, least J_j; during a transition, among the
-   units consistent with the data the one predicting the largest excursion towards the new
-   setpoint — the cautious choice: the law brakes for the most aggressive plant the data
-   cannot yet rule out, so overshoot is never the price of not knowing the plant. The test is
-   noise-aware (item 7). Details in :mod:`gluedose.controllers._improved_bank`.
-4. **SMC: a time-optimal sliding surface within the pump limits, boundary layer, equivalent
-   control.** [P]'s linear surface s = c1·e + c2·ė + ë with sign() ignores the limits (its
-   gains need |u| ≈ 3e6) and chatters. The surface here is the switching curve of the selected
-   model under the extreme pump input [AF66] — Han's fhan generalised from the double
-   integrator to the model's own dynamics and to asymmetric limits [H09] — with a linear tail
-   |ẏ| <= c_t·|e| at the target instead of its √ cusp, and the reaching law
-   v = v_eq − K·sat(σ/Φ) [S91]. Far from the target the pump is driven at its limit, then the
-   output is braked along the curve: the transition is time-optimal within the limits, which
-   is how the TD's "arrange the transition" survives. The disturbance estimate moves the
-   usable input range (V± = u_lim + d̂ − a0·r̄/b) so the plan stays feasible under load. For a
-   first-order model the time-optimal surface is the target itself, σ = e, with the tail rate
-   in the boundary layer. Details in :mod:`gluedose.controllers._improved_surface`.
-5. **TD: a setpoint filter that passes steps and filters interference.** Since the surface
-   arranges the transition, the TD keeps the other job [P] §3.1 gives it: remove the noise of
-   the desired signal. Changes larger than 1 % of the output range are steps and pass at once;
-   smaller ones are low-passed with the dominant time constant τ1 (setpoint filtering, [AH06]
-   ch. 5). fhan cannot do both: its linear zone r·h0² ties the noise band to the speed. Without
-   it the setpoint interference (σ = 0.1 every 0.4 s) reaches u through the law's local gain
-   (≈ 37) and TV(u) on plant-scale is ≈ 5100 instead of ≈ 620.
-6. **Actuator: the pump's limits and its ramp.** The surface is designed for the pump range
-   less 3 % (plan margin) and the output clipped 1 % inside the range (clip margin): the plan
-   never asks for the limit, the 1-unit reserve is braking authority for the feedback, and no
-   sample sits on a pump limit. Behind a rate limit R (``[actuator] rate_max``, a VFD's
-   acceleration ramp) the input is a state, v̇ = w with |w| <= R, and the surface is that of
-   the rate-limited plant [P62]: g(e1; v0) is the rate from which the braking plan "ramp
-   towards V− (resting on it if reached), then ramp back to the equilibrium" ends exactly at
-   rest on the target, planned with (1 − 3 %)·R; the law acts on the rate,
-   w = clip((σ̇-free part + k_s·σ)/(∂g/∂v0), ±R), and near the target the tail takes over
-   with the amplitude law (its rates are small there). A first-order model behind a ramp is
-   the second-order plant (e, ė) with input w, so item 4's surface applies to it with ±R. The
-   observers integrate the applied input (``track``), so clipping, rate limits or manual mode
-   cannot wind anything up. The first sample starts bumpless from the tracked input.
-7. **Noise: what the controller can know of the flowmeter.** The noise level σ̂ is estimated
-   online from the second differences of the nominal unit's a-priori residual (white noise of
-   variance σ² gives 6σ²; the slow part of the residual contributes ≈ r̈·h²), or given
-   (``measurement_noise``). It enters the selection three ways: (a) the part of every J_j the
-   noise explains, N̂, is taken off min J before the relative tolerance; (b) an absolute band
-   z²·(1 − λ)·σ̂² is added — the log-likelihood ratio of a unit against the best is within
-   z²/2 for the true unit with the probability of a z-sigma event [M65]; (c) the residual
-   entering J is low-passed with the time constant T_r·σ̂²/(σ̂² + floor), so with a quiet
-   flowmeter the raw residual is used and with a noisy one most of the white noise is kept out
-   of every J_j (the model mismatch the selection must see is slow).
-8. **Preview: plan the pump so that the flow follows the previewed setpoint (issue 14).** A
-   caller that knows the future (the dosing line: the particles weighed 20-24 s before they
-   reach the blender) hands the setpoints of the coming samples before ``update``
-   (:meth:`~gluedose.controllers.KernelController.preview`, the protocol's preview block).
-   With a preview the TD is bypassed (no setpoint-filter lag, nothing is a step) and:
+1. **Model**: the controller's model with its dead time in phase variables, ÿ = −a0·y − a1·ẏ +
+   b·(u(t − θ) + d) or ẏ = −a0·y + b·(u(t − θ) + d), for every model class; a higher order with
+   real poles is reduced by the half rule [S03]; zeros, an unstable pole, two integrators or a
+   higher order with complex poles are refused in one line (:func:`reduced_model`).
+2. **Observer**: fed the *applied* input delayed by its dead time, exactly [ZG14], with an
+   integrating input disturbance d̂; the law acts on the prediction one dead time ahead (a Smith
+   predictor whose correction is the observer state [NC07]).
+3. **NN**: 75 candidate-plant observers (gain × 0.8/1/1.2, lags × 0.8 … 1.2 and dead time × 0.7
+   … 1.3 in 5 steps); the Gaussian activation exp(−N·J_j/2s²) of a unit's forgotten residual
+   energy is the multiple-model likelihood [M65]; learning gated to setpoint transitions;
+   selection [NB97]: least J_j outside transitions, during one the consistent unit predicting
+   the largest excursion (the cautious choice). :mod:`gluedose.controllers._improved_bank`.
+4. **SMC**: the time-optimal switching curve of the selected model under the extreme pump input
+   [AF66, H09] with a linear tail |ẏ| <= c_t·|e|, reaching law v = v_eq − K·sat(σ/Φ) [S91]; the
+   usable range moves with d̂; a first-order model uses σ = e.
+   :mod:`gluedose.controllers._improved_surface`.
+5. **TD**: a setpoint filter: changes above the step threshold pass at once, smaller ones are
+   low-passed with τ1 [AH06 ch. 5].
+6. **Actuator**: planned within the pump range less the plan margin, clipped inside the clip
+   margin; behind a rate limit R the input is a state and the surface is that of the
+   rate-limited plant [P62], planned with (1 − plan margin)·R, the law acting on the rate.
+7. **Noise**: σ̂ estimated online from the second differences of the nominal unit's residual (or
+   ``measurement_noise``); it enters the selection as a floor N̂ off min J, a band
+   z²·(1 − λ)·σ̂² and a residual filter scaled by σ̂²/(σ̂² + floor).
+8. **Preview**: with the coming setpoints handed in before ``update`` (the protocol's preview
+   block) the TD is bypassed; the plan keeps the forgotten mean of the forecasts per instant
+   (:func:`plan_update`), a Gaussian smoother gives yd, ẏd, ÿd (:func:`preview_target`), the
+   model inverse of the selected unit with its dead time is the feedforward u_ff, the law of
+   items 4-6 acts around it, the estimator poles are at −ω_p and the network learns
+   continuously. Without a preview none of this runs (bit-identical to the design without it).
 
-   * *Plan.* Each preview is a new forecast of instants forecast before. The plan ring keeps,
-     per instant, the exponentially forgotten mean of what the forecasts said about it
-     (memory T_p; an instant seen for the first time takes its forecast as it is), and the
-     setpoints of the last W seconds (:func:`plan_update`). On the line successive forecasts
-     of one instant differ by ≈ 0.1 units from sample to sample (every lead is scaled by the
-     instantaneous encoder speed, 0.4 % white): taken as they come they drive TV(u) to
-     139 000 / 150 000 (surface / core, line-shift), averaged over T_p = 0.93 s to 12 800 /
-     13 000, for +0.007 / +0.014 MAD (a genuine change of the forecast, such as the case's
-     resin solids during a batch transfer, enters the plan T_p later).
-   * *Smoother.* The plan is smoothed with a Gaussian of σ_s = 1/ω over ±4σ_s
-     (:func:`preview_target`), and yd, ẏd, ÿd are the value and the derivatives of that one
-     smooth signal (the kernel's derivatives, as a weighted parabola fit: exact for a
-     parabola): the plan asks of the plant no faster motion than the feedback can still
-     correct if the model is wrong, and the weigher's white noise is removed above ω — without
-     lag, since the window is centred one dead time ahead, in the previewed future.
-   * *Feedforward: the model inverse with the dead time, on the selected unit a* (gain,
-     lags, dead time θ_a of the candidate the network chose):
-     u_ff = (ÿd + a1·ẏd + a0·yd)/b (first order: (ẏd + a0·yd)/b) evaluated at θ_a + h/2 (the
-     held input acts as a continuous one half a sample later). On the model the output is then
-     the smoothed setpoint exactly: y(t) = yd(t).
-   * *Feedback on what remains.* The law of items 4-6 is unchanged; it acts around u_ff instead
-     of the equilibrium input r̄/k and on the tracking error of the prediction, e1 = ŷp − yd,
-     e2 = dŷp/dt − ẏd at t + θ_a. With w* = u_ff the error dynamics are those of item 4
-     exactly (ë1 = −a0·e1 − a1·ė1 + b·v, v = u + d̂ − u_ff), so the surface, the usable
-     range V± = u_plan± + d̂ − u_ff and the reaching law carry over. Behind a rate limit the
-     pump's rate is the law's plus u̇_ff (the plan surface treats u_ff as constant over its
-     braking plan; the plan margin covers its motion).
-   * *Estimator and network.* The setpoint's motion is planned through the model, so the
-     estimator only follows the model error and the disturbance: while previewing its poles
-     are at −ω_p = −ω/2 (the flowmeter noise reaches u through half the bandwidth). The
-     network learns continuously while previewing (gate 1): the excitation is the plan the
-     feedforward drives through the plant, known and always present, and there are no
-     transitions (least J_j within the noise band, as between transitions). Without it the
-     nominal unit drives every plant of the box: over the pump variations of the line the
-     worst MAD was 1.68 / 1.78 % (gain +20 %, lags −20 %, dead time +30 %; 0.25 / 0.27 % with
-     it) and the median 0.44 / 0.49 % (0.25 / 0.27 %).
-
-   Without a preview (``x[offset] = 0``, every square-wave scenario, the batch engine)
-   nothing of this runs: plant-scale and plant-scale-noise are bit-identical to the design
-   without it. A preview is used for one sample: the kernel clears its block after use.
-
-The shift bias on the line (issue 14; line-shift, improved without a preview)
------------------------------------------------------------------------------
-Without a preview the loop delivered +0.114 / +0.062 % resin (surface / core) above the
-recipe (smith-pi: +0.005 / −0.009 %), with the flowmeter noise off still +0.098 / +0.061 %,
-with the weigher's noise off −0.007 / −0.012 %. Replaying the setpoint the loop got (loop
-units; nominal plant, nn off, noise-free flowmeter) gave the bias again, +0.025 / +0.016 units
-(of a flow of 20.6 / 21.9 units), and separated its two causes, both in the TD of item 5 and
-what it feeds into the law:
-
-* *The TD's step detector is a biased estimator of a noisy setpoint.* The weigher's noise on
-  the setpoint (std 0.26 / 0.18 units per sample, interpolated at encoder positions, its
-  increments skewed +0.27) crosses the 0.5-unit step threshold on a large share of samples;
-  each crossing passes the noisy sample at once as a "step", so r̄ keeps the extremes of the
-  noise: mean(r̄ − r) = +0.013 / +0.019 units (+0.064 / +0.088 %). A linear filter does not
-  do that (its mean is the input's); with Gaussian white noise of the same std on the same
-  slow setpoint the TD's mean error is −0.0002 / +0.002.
-* *The law's gain on those steps drives the pump into its nearer limit.* A step of δ units
-  moves u by ≈ 35·δ; the surface's operating point (u ≈ 6.9) is 21 units from the lower clip
-  and 28 from the upper, so the law's output sat on the lower clip on 5.6 % of the samples
-  and on the upper on 2.2 %: mean(u_applied − u_law) = +0.25 units, +0.012 units of flow
-  (+0.057 %). With the pump limits widened (same threshold) the surface's loop part fell to
-  +0.005; on the core (u ≈ 10) both clips are hit (0.8 % / 1.4 %) and the loop part is −0.003.
-
-The integral action (d̂) cannot remove either: it closes the loop on ŷp − r̄, and r̄ and the
-clipped law are the biased parts. With a preview both causes are gone at their source: no TD
-(the smoother is linear and centred, so its mean is the setpoint's), no steps, and the law acts
-on a small tracking error in its linear range: no sample on a clip, TV(u) 12 800 / 13 000
-instead of 216 000 / 104 000, shift error +0.005 / −0.010 % (the floor, a perfect loop, has
-−0.001 / +0.008 %). What is left of the core's is a forecast error, not the loop's: on a
-noise-free shift the loop delivered −0.018 % against the requirement it was given, −0.020 %
-of it in the 300 s of the belt-speed change (0.50 → 0.55 m/s over 20 s): every forecast
-extrapolates the speed of its sample, so during the ramp the plan is low, and the loop meets
-the requirement only as the forecasts correct themselves. The no-preview path keeps the TD as
-it is (plant-scale is pinned): a setpoint whose noise crosses the step threshold still biases
-it (Limits, below).
-
-On the line (line-shift, dt = 0.1 s, defaults) with the preview: MAD 0.243 / 0.254 % (smith-pi
-0.445 / 0.498, the floor 0.161 / 0.090), over 8 random pumps and the 8 corners of the box worst
-0.287 / 0.313 (smith-pi 0.997 / 1.108). Searched on the line, each alone around the others: σ_s
-trades MAD for TV(u) — 0.75 / 1.0 / 1.25 / 1.5 / 1.87 / 2.5 s gave MAD 0.215 / 0.214 / 0.219 /
-0.227 / 0.243 / 0.281 (surface; core 0.203 / 0.206 / 0.216 / 0.230 / 0.254 / 0.301) with
-TV(u) 60 400 / 30 600 / 20 400 / 15 900 / 12 800 / 10 400 (at 0.75 s u_ff leaves the pump
-range at the core's recipe step, shift error −0.026 %); T_p ∈ {0, 0.47, 0.93} s: TV(u)
-139 000 / 21 200 / 12 800 for MAD 0.236 / 0.239 / 0.243; ω_p/ω ∈ {1, 0.65, 0.5} (with
-T_p ≈ 1 s): TV(u) 36 200 / 16 600 / 12 800 for the same MAD ± 0.004, worst MAD over the pumps
-0.323 / 0.291 / 0.287 (core 0.321 / 0.309 / 0.313). σ_s = 1/ω keeps the rule of item 8 and
-TV(u) at 0.4 / 0.6 × smith-pi's; ``preview_smoothing = 1.0`` buys 0.03 / 0.05 MAD for
-smith-pi's TV(u).
-
-Where the losses on a real pump came from (issue 15; plant-scale-noise, nominal plant)
-----------------------------------------------------------------------------------------
-Measured before this design, with the consistency test J_j <= 3·min J + (5e−4·|Δr|)²:
-
-* **Noise: the selection, not the estimator.** IAE 534.2 / 618.1 / 700.3 / 721.9 at
-  σ = 0.01 / 0.05 / 0.1 / 0.2, while the nominal unit alone (``nn = false``) gave
-  524.1 / 524.2 / 524.4 / 525.0: the estimator's noise costs < 1 IAE. The nominal unit was
-  active 86 % of the time at σ = 0.01 and 43 % at σ >= 0.05 (it is 95 % without noise), with
-  20 / 148 / 183 / 163 unit changes against 14: with σ = 0.1 the scores are noise-dominated
-  (min J ≈ 9e−3 ≈ σ² against a floor of 2.5e−5), 30-60 units pass the relative test, and the
-  cautious choice follows their noisy predictions (ŷp jumping 8.3 → 9.2 → 10.4 → 9.8 in the
-  first transition). Estimate noise at σ = 0.2 (steady level): std(ŷp) = 0.038, std(dŷp/dt) =
-  0.0095, std(d̂) = 0.11, std(u) = 1.35 — inside the boundary layer on every sample of the
-  levels (0 % outside), so the law stays linear and TV(u) stays below pi-simc's.
-* **Rate limit: the surface assumed the pump follows a jump.** With R = 5 the surface switched
-  at the ideal-pump curve (σ = −0.01 at t = 11.5 s, y = 3.7) but the pump needed 9.4 s to ramp
-  from +34.5 to −13.5: the output kept rising to 12.3 (28.7 % overshoot) and the switching
-  repeated at every level (limit cycle, TV(u) 1603). At R = 10 the same lateness gave 6.3 %.
-
-After (this design): with the noise-aware test the nominal unit is active 95 / 95 / 93 / 90 %
-of the time at σ = 0.01 … 0.2 (16 / 15 / 21 / 28 changes), σ̂ is within 0.5 % of σ, and the
-IAE is 528.3 / 528.3 / 529.5 / 533.3 (nominal unit alone: 524.1 … 525.0). Behind a 5 units/s
-ramp there is no overshoot; the servo edges cost 133.8 (the first, while the plant is not yet
-known), 127.4 rising and 130.0 falling against LP bounds of 124.85 and 128.61 for an edge from
-rest without overshoot (input held over 0.05 s; 124.84 at 0.025 s).
-
-What the rate limit costs against the target 0.85 × the best baseline (R = 5, σ = 0.01): the
-best baseline (pid-simc) gives 777.2, so the target is 660.6, while this controller gives 651.4
-with *no disturbance at all* (the five edges' LP bounds alone sum to 631.8) and 687.9 with it
-(0.885): the compound sine and the 5-unit step cost 36.5, which the estimator's bandwidth sets
-(a causal LP that learns of the step when the output starts to move recovers it for 3.8; the
-observer, three poles at −0.54 rad/s, takes ≈ 10 s). Faster estimation does not pay under a
-ramp: ω_o = 0.8 / 1.2 / 1.6 rad/s gives 684.8 / 710.3 / 786.5 at σ = 0.01 (with 0.72 / 0.35 /
-0 % overshoot; the noise then spends the ramp), ω_o = 0.3 gives 718.0; the ramp disturbance
-model ([SR08], option) gives 681.0. The pump's ramp lifts every controller's bound (LP
-479 → 632 for the servo edges) far more than the slow baselines' IAE (pid-simc 706.6 → 777.2),
-so 0.85 × the best baseline is below what this structure reaches at R = 5; it is met for
-R >= 10 at every σ <= 0.2.
-
-Analysis behind items 3 and 4 (plant-scale, rising edge 0 → 10)
---------------------------------------------------------------
-* LP bound of the pump limits: 90.4 per rising and 104.0 per falling edge, 479.2 for the five
-  edges (dead time included). The servo run of this controller costs 489.3; the margins of
-  item 6 account for most of the difference.
-* Open-loop sensitivity of any plan this fast: the nominal time-optimal input applied to a
-  plant with 20 % shorter lags overshoots by 21.6 %, with the gain also +20 % by 45.9 %, at
-  every dead time. So the feedback must correct within the transition.
-* But it cannot see the difference in time: with the dead time +30 %, the gain +20 % and the
-  lags −20 %, the plant's output at t = 7.5 s (where the nominal plan brakes) is still *below*
-  the nominal model's. A two-plant LP — one input for both until t_d, then free — gives the
-  least nominal IAE of the edge with that corner plant held to <= 10 % overshoot: 90.1 for
-  t_d <= 5 s, 91.2 (6 s), 94.3 (7 s), 97.2 (8 s), 101.4 (10 s), 105.3 (12 s) and 152.4 if the
-  plants are never told apart (one robust plan). Hence a network that identifies the plant
-  from the first seconds of its response, and the cautious choice while it cannot.
-* Measured with ``nn = false`` (the nominal unit only, i.e. items 1, 2, 4-6 with a single
-  observer): 21.8 % overshoot with the lags −20 %, 23.6 % with the dead time +30 %, 36.3 % with
-  τ +30 % and gain +20 %, 65.8 % with τ +30 %, gain +20 % and lags −20 %, and limit cycles at all
-  four. With the network: 0.0 % at all eight corners of the box.
-
-Tuning rules (defaults; one set for every scenario, reported in ``parameters``)
--------------------------------------------------------------------------------
-All from the controller's model (phase variables a0, a1, b, dead time θ, dominant time
-constant τ1 = 1/|p| of the slowest non-zero pole), the pump limits, its rate limit and dt:
-
-=========================  ===================================  ===========================
-quantity                   rule                                 Eq. (4), dt = 0.01 s
-=========================  ===================================  ===========================
-bandwidth ω                2/θ (θ taken >= 20·dt)               0.536 rad/s
-observer bandwidth ω_o     ω (n + 1 estimator poles at −ω_o)    0.536 rad/s
-surface tail rate c_t      2·ω                                  1.07 1/s
-reaching rate k_s          ω                                    0.536 1/s
-switching gain K           u_max − u_min                        50
-plan / clip margins        3 % / 1 % of u_max − u_min           [−13.5, 33.5] / [−14.5, 34.5]
-plan rate                  (1 − 3 %)·rate_max                   4.85 units/s at R = 5
-setpoint step threshold    1 % of k·(u_max − u_min) (integrating:  0.5
-                           kv·(u_max − u_min)·τ1)
-setpoint filter time T_f   τ1                                   12.37 s
-candidate box              gain ±20 % (3), lags ±20 % (5),      75 units
-                           dead time ±30 % (5)
-score memory T_J           τ1                                   12.37 s
-consistency                J_j − min J <= 2·(min J − N̂)₊
-                           + (5e−4·|Δr|)² + z²·(1 − λ)·σ̂²,
-                           z = 2
-residual filter T_r        0.1/ω, × σ̂²/(σ̂² + floor)             0.19 s with noise, 0 without
-noise estimate             memory τ1                            (σ̂ of plant-scale-noise 0.0100)
-selection hysteresis       5e−3·|Δr| [output units]
-learning gate              |ẏ_ref| > 0.05·|Δr|/τ1, reference
-                           model: nominal lags, dead time 0.7·θ
-                           (1 while previewing)
-preview smoother σ_s       1/ω, window ±4·σ_s                   1.87 s, ±7.46 s
-forecast memory T_p        σ_s/2                                0.93 s
-observer while previewing  ω_p = ω/2                            0.268 rad/s
-preview capacity           1.3·θ + h/2 + 4·σ_s ahead            12.3 s (125 samples at 0.1 s)
-=========================  ===================================  ===========================
-
-|Δr| is the last setpoint step. Without pump limits the surface reduces to its linear tail, K
-to a linear reaching law, the margins vanish and the step threshold becomes 5 % of the largest
-setpoint excursion so far. The candidate box is the design's uncertainty specification (the
-robustness box of issue 6), not a fit to a scenario. The constants were searched, each alone
-around the others, on plant-scale, plant-scale-noise, the eight corners of the box and 16-40
-random plants in it: ω_o·θ ∈ {1, 1.5, 2, 2.5, 3}, c_t·θ ∈ {2, 3, 4, 6, 8}, k_s·θ ∈ {1, 1.5,
-2, 3}, plan margin {2, 3, 5} %, clip margin {0.5, 1, 2} %, T_J ∈ {2.5, 5, 8.85, 10, 12.37} s,
-tolerance ρ ∈ {0.5, 1, 2, 4} (the consistency factor is 1 + ρ), floor, and points per axis
-(gain {3, 5}, lags {3, 5}, dead time {3, 5, 7}). The choice is flat: nominal IAE 517-535 over
-the whole range of ω_o, and the corners plus 16 random plants stayed <= 5.4 % overshoot for
-every value tried; ω_o·θ = 3 buys 8 IAE for 2.4 × the noise TV(u). Five points on the lag
-axis instead of three took the worst of the 16 worst random plants (of 300) from 8.6 % to
-3.7 % overshoot, for 3 IAE and 85 TV(u) on plant-scale. For the noise terms (issue 15, on the
-grid σ ∈ {0.01, …, 0.2} × R ∈ {∞, …, 5} and 40 plants at σ = 0.1, R = 5): z ∈ {1, 1.5, 2, 3}
-(z = 2: 617.3 against 632.3 for z = 3 at R = 10, σ = 0.2, no robustness cost; z = 1 gains 5
-more), T_r·ω ∈ {0, 0.1, 0.19, 0.5} (0.1 and 0.19 alike; a fixed filter costs 0.3-0.6 IAE
-without noise, hence the noise-scaled one).
+Tuning rules (defaults; one set for every scenario)
+---------------------------------------------------
+The defaults follow the rules of the controller's model, the pump limits, its rate limit and dt
+that :func:`build_improved` reports in ``parameters["rules"]`` (the one source; the docs render
+them with their plant-scale values) and its constants below (``BANDWIDTH_TIMES_DEAD_TIME`` …).
+Besides those: the switching gain K = u_max − u_min, the residual filter T_r = 0.1/ω at full
+noise, the selection hysteresis 5e−3·|Δr|, the preview capacity 1.3·θ + h/2 + 4·σ_s ahead.
+Without pump limits the surface reduces to its linear tail, K to a linear reaching law, the
+margins vanish and the step threshold becomes 5 % of the largest setpoint excursion so far.
 
 Parameters (``[controller]`` keys)
 ----------------------------------
@@ -379,31 +138,6 @@ and the plan ring (H past samples, now, and the capacity ahead) at ``x[q[Q_HIST]
 observer block (ζ1, ζ2, d̂, J, residual, filtered residual, dḋ) is at
 ``x[q[unit_index(j) + Q_XS]]`` (layouts ``Q_*`` and ``S_*`` of
 :mod:`gluedose.controllers._improved_bank`); integer offsets are in ``q`` (``Q_*``).
-
-Limits of the design
---------------------
-Behind a 5 units/s ramp the IAE is 0.87-0.89 × the best baseline, not 0.85 (see above). In the
-main run (with the disturbance) the output at the end of a level is off by more than 2.5 % of
-the step at about 2 % of the plants of the box (4-5 of 200 random ones, worst ≈ 0.33 at
-τ +30 %, gain +20 %, lags −20 %): that is the compound-sine disturbance, not the servo response
-(the servo runs end within 2e−4 everywhere, 108 plants checked); with a 4.85 s dead time even
-ideal cancellation d̂(t − θ) leaves ≈ 0.68 of the 0.1425 rad/s component and ≈ 0.28 of the
-0.0575 rad/s one. At the paper's own time scale (paper-scale: 2 s levels, no limits) no
-controller settles. A setpoint change smaller than the step threshold is followed with the
-time constant τ1. The noise estimate assumes white flowmeter noise: a filtered (coloured)
-flowmeter signal has smaller second differences, so give ``measurement_noise`` for it. The
-candidate box of the other model classes is the same ±20 % / ±30 % around their model; their
-robustness is not studied here (the sweep's plant perturbations need real lags).
-
-With a preview: the plan's smoothness is fixed (σ_s), not planned within the pump limits — a
-setpoint step in the preview much larger than the line's (6.7 % of the flow) asks u_ff beyond
-the range and the clipped part is not made up later. Behind a rate limit the plan surface
-treats u_ff as constant (first order: the output follows the smoothed preview within 4e−3 of
-a 2-unit sine, against 3e−5 without the ramp). What the forecast gets wrong (the resin solids
-of a case during a batch transfer, a belt-speed change within the lead) reaches the loop only
-as the forecast corrects itself. Over the pump variations the core's worst shift error is
-−0.032 % (nominal −0.010 %). Without a preview the TD's bias on a noisy setpoint (above) is
-unchanged.
 """
 
 from __future__ import annotations
@@ -914,7 +648,7 @@ def _pole(pole: complex) -> str:
 
 
 def reduced_model(model: LinearModel) -> tuple[LinearModel, str]:
-    """The model the controller is designed from, of order <= 2, and its class (§7).
+    """The model the controller is designed from, of order <= 2, and its class.
 
     Orders 1 and 2 are used as given (first order; second order with real, complex or one zero
     pole). A higher order with real stable poles (an integrator allowed) is reduced to two
