@@ -38,7 +38,7 @@ test: $(STAMP) chromium pg-server
 	HYPOTHESIS_PROFILE=ci $(PY) -m pytest -q
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check src tests benchmarks
+	$(VENV)/bin/ruff check src tests benchmarks scripts
 	$(VENV)/bin/mypy
 
 # The documentation site (docs/ and the docstrings) into site/; --strict: any warning fails.

@@ -16,6 +16,7 @@ theme:
 markdown_extensions:
   - admonition
   - attr_list
+  - def_list
   - md_in_html
   - tables
   - toc:
@@ -50,6 +51,7 @@ nav:
   - Concepts: concepts.md
   - Commissioning guide: commissioning.md
   - Runtime reference: runtime.md
+  - Command line: cli.md
   - Historian: historian.md
   - Web HMI: hmi.md
   - Security: security.md

@@ -8,13 +8,17 @@ could contradict.
   (``parameters["rules"]``) with their values on the plant-scale scenario;
 * ``status_bits.md``: the loop's status bits (``gluedose.blocks.Status`` and its comments);
 * ``fault_reactions.md``: the fault reactions and modes the loop block accepts;
+* ``cli.md``: every subcommand's ``--help`` text (the argparse parser of the console script);
+* ``usage_run.md``: the usage lines of ``run``, ``twin`` and ``history`` for the runtime reference;
 * ``model_classes.png``: step responses of the four built-in model-class scenarios' plants,
   computed by the plants' exact sampled kernels.
 """
 
 from __future__ import annotations
 
+import argparse
 import inspect
+import os
 import re
 import sys
 from pathlib import Path
@@ -28,6 +32,7 @@ import numpy as np
 
 from gluedose.blocks import FAULT_REACTIONS, MODES
 from gluedose.blocks._status import BIT_NAMES, Status
+from gluedose.cli.__main__ import build_parser
 from gluedose.identification import simulate_model
 from gluedose.simulation import controller_for, load_scenario
 
@@ -93,6 +98,34 @@ def modes_and_reactions() -> str:
     return f"Modes: {modes}. Fault reactions (`[loop] fault_reaction`): {reactions}.\n"
 
 
+def _subcommands() -> dict[str, argparse.ArgumentParser]:
+    os.environ["COLUMNS"] = "100"  # argparse wraps to the terminal: fix it for the page
+    parser = build_parser()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    raise RuntimeError("the gluedose parser has no subcommands")
+
+
+def _block(text: str) -> str:
+    return "\n".join("    " + line if line.strip() else "" for line in text.rstrip().split("\n"))
+
+
+def cli_reference() -> str:
+    """Markdown: one section per subcommand with its ``--help`` text as a code block."""
+    parts = []
+    for name, sub in _subcommands().items():
+        parts.append(f"## gluedose {name}\n\n{_block(sub.format_help())}\n")
+    return "\n".join(parts)
+
+
+def usage(names: tuple[str, ...]) -> str:
+    """Markdown code block with the usage lines of the named subcommands."""
+    subs = _subcommands()
+    text = "\n".join(subs[n].format_usage().rstrip() for n in names)
+    return _block(text) + "\n"
+
+
 def model_classes(path: Path) -> None:
     """Unit-step responses of the plants of the four model-class scenarios."""
     fig, ax = plt.subplots(figsize=(7.5, 3.6), dpi=110)
@@ -117,6 +150,8 @@ def main() -> int:
     (OUT / "improved_rules.md").write_text(improved_rules(), encoding="utf-8")
     (OUT / "status_bits.md").write_text(status_bits(), encoding="utf-8")
     (OUT / "modes.md").write_text(modes_and_reactions(), encoding="utf-8")
+    (OUT / "cli.md").write_text(cli_reference(), encoding="utf-8")
+    (OUT / "usage_run.md").write_text(usage(("run", "twin", "history")), encoding="utf-8")
     model_classes(OUT / "model_classes.png")
     return 0
 
