@@ -1,6 +1,5 @@
 site_name: gluedose
 site_description: Glue (resin) dosing control for particleboard lines
-repo_url: ""
 docs_dir: docs
 exclude_docs: |
   generated/*.md
@@ -34,6 +33,8 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions:
+              - scripts/griffe_rst.py:RstToMarkdown
             docstring_style: numpy
             show_source: false
             show_root_heading: true
@@ -64,6 +65,7 @@ nav:
   - API reference:
       - gluedose: api/gluedose.md
       - controllers: api/controllers.md
+      - controller kinds: api/kinds.md
       - plants: api/plants.md
       - signals: api/signals.md
       - simulation: api/simulation.md
