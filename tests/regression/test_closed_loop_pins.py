@@ -1,10 +1,10 @@
 """Closed-loop results of every kind pinned to their measured values (±1 %).
 
 The values are those of `gluedose benchmark plant-scale|plant-scale-noise --controllers ...`
-at the commit that introduced this file (README tables; they also equal the first study's
-numbers in docs/paper.md to 1 %). A change to a kernel, the loop step, the actuator or the
-metrics that moves any of them fails here: flipping the PID anti-windup sign (pid-simc IAE
-707 → 2601) or dropping the Smith predictor's correction (665 → 1313) does.
+at the commit that introduced this file (the tables of docs/controllers/index.md; they also
+equal the first study's numbers in docs/paper.md to 1 %). A change to a kernel, the loop step,
+the actuator or the metrics that moves any of them fails here: flipping the PID anti-windup sign
+(pid-simc IAE 707 → 2601) or dropping the Smith predictor's correction (665 → 1313) does.
 """
 
 import pytest

@@ -83,7 +83,7 @@ The defaults follow the rules of the controller's model, the pump limits, its ra
 that :func:`build_improved` reports in ``parameters["rules"]`` (the one source; the docs render
 them with their plant-scale values) and its constants below (``BANDWIDTH_TIMES_DEAD_TIME`` …).
 Besides those: the switching gain K = u_max − u_min, the residual filter T_r = 0.1/ω at full
-noise, the selection hysteresis 5e−3·|Δr|, the preview capacity 1.3·θ + h/2 + 4·σ_s ahead.
+noise, the preview capacity 1.3·θ + h/2 + 4·σ_s ahead.
 Without pump limits the surface reduces to its linear tail, K to a linear reaching law, the
 margins vanish and the step threshold becomes 5 % of the largest setpoint excursion so far.
 
