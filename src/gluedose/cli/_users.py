@@ -20,10 +20,11 @@ def add_parser(sub: Any) -> None:
     u = sub.add_parser(
         "users",
         help="add, remove or list the users of the runtime's OPC UA server and HMI",
-        description="Edit the users file given with --file FILE (TOML; scrypt hashes with a per-user salt; written "
-        "atomically with mode 0600). Roles: viewer (reads), operator (+ setpoint, mode, manual "
-        "value, alarm acknowledge/shelve), engineer (+ tuning, limits, recipes), admin (+ "
-        "users). The password is read from stdin (one line), or typed twice on a terminal.",
+        description="Edit the users file given with --file FILE (TOML; scrypt hashes with "
+        "a per-user salt; written atomically with mode 0600). Roles: viewer (reads), "
+        "operator (+ setpoint, mode, manual value, alarm acknowledge/shelve), engineer "
+        "(+ tuning, limits, recipes), admin (+ users). The password is read from stdin (one "
+        "line), or typed twice on a terminal.",
     )
     us = u.add_subparsers(dest="users_command", required=True, parser_class=type(u))
     a = us.add_parser("add", help="add a user (password from stdin)")
