@@ -8,10 +8,14 @@ import pytest
 
 from gluedose.cli.__main__ import main
 from gluedose.experiments.tune import (
+    DESIGN_PARAMETERS,
     INFEASIBLE,
     Constraint,
     _score,
+    default_space,
     parse_constraint,
+    parse_space,
+    search_space,
     tune,
 )
 from gluedose.simulation import controller_for, load_scenario, parse_scenario
@@ -118,6 +122,64 @@ def test_bad_flags_exit_2_with_one_line_and_write_nothing(short, tmp_path, capsy
     assert not out.exists()
 
 
-def test_kind_without_search_space_is_refused(short, tmp_path, capsys):
-    assert main(["tune", str(short), "--controller", "smc", "--out", str(tmp_path / "x")]) == 2
-    assert "no search space" in capsys.readouterr().err
+TUNABLE = ("pi-simc", "pid-simc", "smith-pi", "adrc", "improved", "mpc", "paper-compound",
+           "constant", "pid-2dof", "fsp-pi")
+
+
+@pytest.mark.parametrize("kind", TUNABLE)
+def test_every_kind_tunes_without_space_from_its_design_rules(short, kind):
+    sc = load_scenario(short)
+    space = default_space(sc, kind)
+    assert space
+    designed = controller_for(sc, kind).parameters
+    for d in space:
+        if (kind, d.name) in {(k, n) for k, pairs in DESIGN_PARAMETERS.items() for n, _ in pairs}:
+            key = dict(DESIGN_PARAMETERS[kind])[d.name]
+            # the decade centred on the design value, on a log axis
+            assert d.log
+            assert math.sqrt(d.lo * d.hi) == pytest.approx(designed[key], rel=1e-12)
+            assert d.hi / d.lo == pytest.approx(10.0, rel=1e-12)
+    res = tune(sc, kind, budget=2, seed=0, popsize=1, workers=1)
+    assert len(res.trials) == 2
+    for t in res.trials:
+        assert all(d.lo <= t.params[d.name] <= d.hi for d in space)
+
+
+def test_pi_simc_space_is_the_decade_around_simc_and_space_still_overrides(short):
+    sc = load_scenario(short)
+    kc = controller_for(sc, "pi-simc").parameters["Kc"]
+    space = {d.name: d for d in search_space("pi-simc", (), sc)}
+    assert set(space) == {"kc", "tau_i"}
+    decade = (kc / math.sqrt(10), kc * math.sqrt(10))
+    assert (space["kc"].lo, space["kc"].hi) == pytest.approx(decade)
+    mine = search_space("pi-simc", [parse_space("kc=0.5:2")], sc)
+    assert (mine[0].name, mine[0].lo, mine[0].hi) == ("kc", 0.5, 2.0)
+
+
+def test_cli_tunes_pi_simc_without_space(short, tmp_path, capsys):
+    out = tmp_path / "pi"
+    assert main(["tune", str(short), "--controller", "pi-simc", "--budget", "2", "--workers", "1",
+                 "--out", str(out)]) == 0
+    doc = json.loads((out / "tune.json").read_text())
+    assert [d["name"] for d in doc["space"]] == ["kc", "tau_i"]
+    assert "2 candidates of pi-simc" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("kind", "flags", "message"),
+    [
+        ("pi-simc", ["--space", "kc=2:1"], "need finite LO < HI"),
+        ("pi-simc", ["--space", "kc=0:1:log"], "LO > 0 on a log axis"),
+        ("pi-simc", ["--space", "kc"], "expected NAME=LO:HI"),
+        ("pi-simc", ["--space", "gain=0.1:1"], "unknown key(s) ['gain']"),
+        ("nope", [], "nope"),
+    ],
+)
+def test_a_bad_space_or_kind_is_refused_in_one_line(short, tmp_path, capsys, kind, flags,
+                                                    message):
+    out = tmp_path / "never"
+    assert main(["tune", str(short), "--controller", kind, *flags, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert err.count("\n") == 1
+    assert not out.exists()

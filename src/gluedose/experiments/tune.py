@@ -12,7 +12,9 @@ no dependency; the seed makes a run reproducible bit for bit on the same machine
 
 Candidates and score
 --------------------
-A candidate is a point of the kind's search space (:data:`SEARCH_SPACES`, or ``--space``),
+A candidate is a point of the kind's search space (:func:`default_space`: the kind's scale
+factors, or the decade around each of its design values on the scenario; ``--space`` replaces
+or adds dimensions),
 run as a sweep point (``controller.NAME`` keys): the main run and the clean servo run of the
 scenario, scored with :func:`~gluedose.metrics.compute_metrics` (the sweep's rows). With
 ``robust`` each candidate runs on the nominal plant and the eight corners of the robustness box
@@ -39,6 +41,7 @@ from typing import Any
 
 import numpy as np
 
+from gluedose.controllers import kind_info
 from gluedose.errors import ConfigError
 from gluedose.experiments.robustness import corner_points
 from gluedose.experiments.sweep import ROW_METRICS, make_tasks, run_tasks
@@ -156,15 +159,64 @@ def parse_space(text: str) -> Dimension:
     return Dimension(name.strip(), lo, hi, log)
 
 
-def search_space(kind: str, spaces: Sequence[Dimension] = ()) -> tuple[Dimension, ...]:
-    """The kind's space, with ``spaces`` replacing or adding dimensions of the same name."""
-    base = {d.name: d for d in SEARCH_SPACES.get(kind, ())}
+#: The design-rule parameters of the kinds without a scale-factor space: (parameter to set, key
+#: of the built controller's ``parameters`` holding its design value). The default search range
+#: of each is the decade centred on that value on a log axis, [v/√10, v·√10] (:data:`DECADE`):
+#: SIMC's Kc and τI (and τD), the ADRC family's bandwidths, the mpc's move weight and reference
+#: trajectory, the paper's published gains. A design value of 0 (SIMC's τD of a first-order
+#: model) has no decade and is left out.
+DESIGN_PARAMETERS: dict[str, tuple[tuple[str, str], ...]] = {
+    "pi-simc": (("kc", "Kc"), ("tau_i", "tau_i")),
+    "pid-simc": (("kc", "Kc"), ("tau_i", "tau_i"), ("tau_d", "tau_d")),
+    "smith-pi": (("kc", "Kc"), ("tau_i", "tau_i")),
+    "adrc": (("omega_c", "omega_c"), ("omega_o", "omega_o")),
+    "smc": (("omega_c", "omega_c"), ("boundary_error", "boundary_error")),
+    "improved": (("bandwidth", "bandwidth"), ("observer_bandwidth", "observer_bandwidth")),
+    "mpc": (("move_weight", "move_weight"), ("reference_time", "reference_time")),
+    "paper-compound": (("c1", "c1"), ("c2", "c2"), ("kg", "kg")),
+}
+DECADE = math.sqrt(10.0)
+"""Half-width factor of a default range: [v/√10, v·√10] spans one decade around v."""
+
+
+def default_space(sc: Scenario, kind: str) -> tuple[Dimension, ...]:
+    """The kind's default search space on this scenario.
+
+    :data:`SEARCH_SPACES` (scale factors of the kind's own rules) where the kind has one; else
+    the decade around each design value of :data:`DESIGN_PARAMETERS`, read from the kind as it
+    designs from this scenario (a bad kind or model fails here with its own message); for
+    ``constant`` the pump's range [u_min, u_max]. Empty for a kind without one.
+    """
+    if kind in SEARCH_SPACES:
+        return SEARCH_SPACES[kind]
+    if kind == "constant":
+        a = sc.actuator
+        finite = math.isfinite(a.u_min) and math.isfinite(a.u_max)
+        return (Dimension("value", a.u_min, a.u_max),) if finite else ()
+    names = DESIGN_PARAMETERS.get(kind, ())
+    if not names:
+        return ()
+    designed = controller_for(sc, kind).parameters
+    dims = []
+    for name, key in names:
+        v = designed.get(key)
+        if isinstance(v, int | float) and math.isfinite(v) and v > 0.0:
+            dims.append(Dimension(name, float(v) / DECADE, float(v) * DECADE, log=True))
+    return tuple(dims)
+
+
+def search_space(kind: str, spaces: Sequence[Dimension] = (), sc: Scenario | None = None
+                 ) -> tuple[Dimension, ...]:
+    """The kind's space (:func:`default_space` on ``sc``; without ``sc`` only
+    :data:`SEARCH_SPACES`), with ``spaces`` replacing or adding dimensions of the same name."""
+    base = {d.name: d for d in (SEARCH_SPACES.get(kind, ()) if sc is None
+                                else default_space(sc, kind))}
     for d in spaces:
         base[d.name] = d
     if not base:
         raise ConfigError(
-            f"--controller {kind!r}: no search space for this kind; give one with "
-            f"--space NAME=LO:HI (kinds with a built-in space: {sorted(SEARCH_SPACES)})"
+            f"--controller {kind!r}: no default search space on this scenario; give one with "
+            "--space NAME=LO:HI"
         )
     return tuple(base.values())
 
@@ -377,7 +429,8 @@ def check_candidate(sc: Scenario, kind: str, spaces: Sequence[Dimension] = ()) -
 ]:
     """The search space, after building the kind and one candidate of it (ConfigError for an
     unknown kind, a model it cannot design from or a parameter it does not know)."""
-    space = search_space(kind, spaces)
+    kind_info(kind)  # an unknown kind: the registry's message
+    space = search_space(kind, spaces, sc)
     controller_for(sc, kind)
     make_tasks(sc, kind, [_point(space, np.full(len(space), 0.5), {})])
     return space
