@@ -14,6 +14,7 @@ from typing import Any
 
 from gluedose.errors import ConfigError
 from gluedose.experiments.benchmark import evaluate
+from gluedose.experiments.floor import floor
 from gluedose.experiments.robustness import robustness
 from gluedose.simulation import Scenario, controller_for, load_scenario
 
@@ -36,6 +37,23 @@ ROBUST_VARIANTS: dict[str, tuple[str, dict[str, float]]] = {
         "tr_scale": 0.16656043124307812,
     }),
 }
+#: The mpc tuned to the constraints ``improved`` is held to, servo overshoot ≤ 1 % and TV(u) ≤
+#: 1.5 × pi-simc's (250.5 on plant-scale → 375.7): ``gluedose tune plant-scale --controller mpc
+#: --constraint overshoot_pct<=1 --constraint tv_u<=375.7 --space move_weight=1e-4:1:log --space
+#: reference_time=0.3:30:log --space disturbance_weight=1e-5:0.1:log --budget 45 --seed 0
+#: --workers 2`` (IAE 603.3, TV(u) 341.1, overshoot 0 %; 4 of the 45 candidates feasible).
+MPC_CONSTRAINED: dict[str, float] = {
+    "move_weight": 0.8305548505534316,
+    "reference_time": 3.885262157055581,
+    "disturbance_weight": 0.00420199041485983,
+}
+#: Competitors tuned to meet the constraints ``improved`` is held to (label → kind, parameters);
+#: the parameters apply unchanged on every scenario, as pid-2dof-robust's do.
+CONSTRAINED_VARIANTS: dict[str, tuple[str, dict[str, float]]] = {
+    "mpc-constrained": ("mpc", MPC_CONSTRAINED),
+}
+VARIANTS = {**ROBUST_VARIANTS, **CONSTRAINED_VARIANTS}
+"""Every tuned variant of the table."""
 ROBUSTNESS_SAMPLES = 200
 MPC_ROBUSTNESS_SAMPLES = 16
 """The mpc runs in the scalar engine (≈ 6 s a 400 s run): 16 random plants + the 8 corners."""
@@ -56,6 +74,7 @@ def competitors_study(
     mpc_samples: int = MPC_ROBUSTNESS_SAMPLES,
     workers: int | None = None,
     progress: Callable[[str], None] | None = None,
+    floors: bool = True,
 ) -> dict[str, Any]:
     """Benchmark and robustness of :data:`KINDS` (and :data:`REFERENCE_KINDS`) per scenario.
 
@@ -71,18 +90,22 @@ def competitors_study(
         Threads of the robustness sweeps.
     progress : callable, optional
         Called with a short description before each run.
+    floors : bool
+        The IAE floor of each scenario that is run (:func:`~gluedose.experiments.floor.floor`)
+        and every row's IAE as a ratio to it (``iae_to_floor`` in its metrics).
 
     Returns
     -------
     dict
-        ``{"kinds", "reference_kinds", "fast", "scenarios": {name: {"benchmark": {kind:
-        metrics | {"refused": reason}}, "robustness": {kind: summary | {"refused": reason} |
-        {"skipped": why}}}}}``.
+        ``{"kinds", "reference_kinds", "variants", "fast", "scenarios": {name: {"benchmark":
+        {kind: metrics | {"refused": reason}}, "robustness": {kind: summary | {"refused":
+        reason} | {"skipped": why}}, "floor": {"iae_floor", "iae_floor_servo"} | None}},
+        "verdicts"}``.
     """
     say = progress or (lambda _m: None)
     out: dict[str, Any] = {"kinds": list(KINDS), "reference_kinds": list(REFERENCE_KINDS),
                            "variants": {k: {"kind": v[0], "parameters": v[1]}
-                                        for k, v in ROBUST_VARIANTS.items()},
+                                        for k, v in VARIANTS.items()},
                            "fast": fast, "scenarios": {}}
     for name in SCENARIOS:
         sc = load_scenario(name)
@@ -93,7 +116,7 @@ def competitors_study(
         rob: dict[str, Any] = {}
         entries: list[tuple[str, str, dict[str, float]]] = [
             (k, k, {}) for k in (*KINDS, *REFERENCE_KINDS)]
-        entries += [(label, k, p) for label, (k, p) in ROBUST_VARIANTS.items()]
+        entries += [(label, k, p) for label, (k, p) in VARIANTS.items()]
         for label, kind, params in entries:
             sck = sc.override("controller", {"kind": kind, **params}) if params else sc
             try:
@@ -124,9 +147,21 @@ def competitors_study(
                 continue
             rob[label] = {k: v for k, v in rep.items() if k != "rows"}
             rob[label]["worst_overshoot_pct"] = rep["max_overshoot_pct"]
-        out["scenarios"][name] = {"benchmark": bench, "robustness": rob}
+        out["scenarios"][name] = {"benchmark": bench, "robustness": rob,
+                                  "floor": _floor(sc, bench, say) if run_it and floors else None}
     out["verdicts"] = verdicts(out)
     return out
+
+
+def _floor(sc: Scenario, bench: dict[str, Any], say: Callable[[str], None]) -> dict[str, float]:
+    """The scenario's IAE floors; each benchmark row gets ``iae_to_floor`` = IAE / floor."""
+    say(f"competitors: the IAE floor of {sc.name}")
+    doc = floor(sc)
+    for entry in bench.values():
+        iae = _iae(entry)
+        if iae is not None:
+            entry["iae_to_floor"] = iae / doc["iae_floor"]
+    return {"iae_floor": doc["iae_floor"], "iae_floor_servo": doc["iae_floor_servo"]}
 
 
 def _iae(entry: dict[str, Any] | None, key: str = "iae") -> float | None:
@@ -141,7 +176,8 @@ def verdicts(study: dict[str, Any]) -> dict[str, Any]:
 
     ``ratio_nominal`` = IAE(improved) / min IAE(competitors) on the scenario (≤ 1: improved
     wins), ``ratio_worst`` the same with each kind's worst IAE over the robustness box; None
-    where improved or every competitor refuses (or was not run).
+    where improved or every competitor refuses (or was not run). ``improved_to_floor`` =
+    IAE(improved) / the scenario's IAE floor (None without a floor).
     """
     out: dict[str, Any] = {}
     comps = [k for k in (*study["kinds"], *study.get("variants", {})) if k != "improved"]
@@ -157,5 +193,34 @@ def verdicts(study: dict[str, Any]) -> dict[str, Any]:
             row[f"best_{label}"] = best
             row[f"best_{label}_iae"] = ran[best] if best else None
             row[f"ratio_{label}"] = mine / ran[best] if best and mine is not None else None
+        fl = entry.get("floor")
+        mine = row["improved_nominal"]
+        row["improved_to_floor"] = mine / fl["iae_floor"] if fl and mine is not None else None
         out[name] = row
     return out
+
+
+def markdown_table(study: dict[str, Any]) -> str:
+    """The benchmark half of the study as Markdown: per scenario, a row a kind with its IAE
+    and the IAE as a ratio to the scenario's floor."""
+    lines: list[str] = []
+    labels = (*study["kinds"], *study.get("variants", {}), *study["reference_kinds"])
+    for name, entry in study["scenarios"].items():
+        fl = entry.get("floor")
+        head = f"### {name}"
+        if fl:
+            head += (f" (IAE floor {fl['iae_floor']:.1f}, servo floor "
+                     f"{fl['iae_floor_servo']:.1f})")
+        lines += [head, "", "| kind | IAE | IAE / floor | overshoot % | TV(u) | verdict |",
+                  "|---|---|---|---|---|---|"]
+        for label in labels:
+            b = entry["benchmark"].get(label, {})
+            if "refused" in b or "skipped" in b:
+                lines.append(f"| {label} | {b.get('refused') or b.get('skipped')} |||||")
+                continue
+            ratio = b.get("iae_to_floor")
+            lines.append(
+                f"| {label} | {b['iae']:.1f} | {'—' if ratio is None else f'{ratio:.3f}'} | "
+                f"{b['overshoot_pct']:.2f} | {b['tv_u']:.1f} | {b['verdict']} |")
+        lines.append("")
+    return "\n".join(lines)

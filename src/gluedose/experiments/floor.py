@@ -208,7 +208,9 @@ def _solve_stage(sc: Scenario, plant: DiscretePlant, st: _Stage) -> np.ndarray:
         b_ub[0] += st.u_prev
         b_ub[m_n] -= st.u_prev
     cost = np.zeros(n_var)
-    cost[ip:] = sc.run.dt
+    # Σ(e⁺ + e⁻) with unit weights: the IAE over dt, same minimiser; a weight of dt = 0.01
+    # left HiGHS in status "unknown" on a rate-limited level (plant-scale-vfd)
+    cost[ip:] = 1.0
     res = linprog(  # type: ignore[call-overload]  # the stubs do not model sparse A
         cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
     if res.status != 0:
