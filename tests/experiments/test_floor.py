@@ -119,19 +119,35 @@ def test_no_controller_beats_the_floor(kind, short_floors):
     assert servo <= compute_metrics(run.servo)["iae"]
 
 
+def _floor_cli(tmp_path, toml):
+    path = tmp_path / "sc.toml"
+    path.write_text(toml)
+    return main(["floor", str(path), "--out", str(tmp_path / "o")])
+
+
 def test_cli_prints_both_floors_and_writes_floor_json(tmp_path, capsys):
-    path = tmp_path / "fo.toml"
-    path.write_text(
+    assert _floor_cli(tmp_path, (
         '[run]\ndt = 0.1\nduration = 12.0\n[plant]\nnum = [1.5]\nden = [2.0, 1.0]\n'
         'dead_time = 0.5\n[actuator]\nu_min = -3.0\nu_max = 3.0\n[reference]\nshape = "step"\n'
-        'high = 2.0\n[disturbance]\nsteps = [{ time = 4.0, size = -1.0 }]\n')
-    assert main(["floor", str(path), "--out", str(tmp_path / "o")]) == 0
+        'high = 2.0\n[disturbance]\nsteps = [{ time = 4.0, size = -1.0 }]\n')) == 0
     doc = json.loads((tmp_path / "o" / "floor.json").read_text())
     out = capsys.readouterr().out
     assert f"IAE floor {doc['iae_floor']:.1f}" in out
     assert f"{doc['iae_floor_servo']:.1f}" in out
     assert doc["iae_floor_servo"] <= doc["iae_floor"]
     assert (doc["levels"], doc["samples"]) == (1, 120)
+
+
+def test_cli_refuses_a_floor_beyond_the_engine_without_pump_limits(tmp_path, capsys):
+    # the paper's third-order model at 1 ms without limits: the deadbeat optimum needs ≈ 5e12
+    assert _floor_cli(tmp_path, (
+        '[run]\ndt = 0.001\nduration = 0.1\n[plant]\nnum = [0.004]\n'
+        'den = [1.0, 0.544, 0.09, 0.004]\ndead_time = 0.0\n'
+        '[reference]\nshape = "step"\nhigh = 10.0\n')) == 2
+    err = capsys.readouterr().err
+    assert "give [actuator] u_min and u_max" in err
+    assert err.count("\n") == 1
+    assert not (tmp_path / "o").exists()
 
 
 def test_cli_refuses_a_missing_scenario_in_one_line(tmp_path, capsys):

@@ -33,8 +33,8 @@ def add_parser(sub: Any) -> None:
 def run_floor(args: argparse.Namespace) -> int:
     """Solve, print both floors, write floor.json."""
     sc = load_scenario(args.scenario)
+    doc = floor(sc, preview=args.preview)  # a refused scenario writes nothing
     out = prepare_out_dir(args.out)
-    doc = floor(sc, preview=args.preview)
     write_json(out / "floor.json", doc)
     print(f"{sc.name}: IAE floor {doc['iae_floor']:.1f} (servo, no disturbance: "
           f"{doc['iae_floor_servo']:.1f}); dead-time bound {doc['iae_lower_bound']:.1f}; "

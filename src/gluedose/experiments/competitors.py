@@ -39,13 +39,14 @@ ROBUST_VARIANTS: dict[str, tuple[str, dict[str, float]]] = {
 }
 #: The mpc tuned to the constraints ``improved`` is held to, servo overshoot ≤ 1 % and TV(u) ≤
 #: 1.5 × pi-simc's (250.5 on plant-scale → 375.7): ``gluedose tune plant-scale --controller mpc
-#: --constraint overshoot_pct<=1 --constraint tv_u<=375.7 --space move_weight=1e-4:1:log --space
-#: reference_time=0.3:30:log --space disturbance_weight=1e-5:0.1:log --budget 45 --seed 0
-#: --workers 2`` (IAE 603.3, TV(u) 341.1, overshoot 0 %; 4 of the 45 candidates feasible).
+#: --constraint overshoot_pct<=1 --constraint tv_u<=375.7 --space move_weight=0.05:50:log --space
+#: reference_time=0.3:10:log --space disturbance_weight=1e-4:0.1:log --budget 60 --seed 1
+#: --workers 2`` (IAE 583.4, TV(u) 354.5, overshoot 0 %; 25 of the 60 candidates feasible; a
+#: first run over move_weight 1e-4…1 with budget 45 reached 603.3 at its upper edge).
 MPC_CONSTRAINED: dict[str, float] = {
-    "move_weight": 0.8305548505534316,
-    "reference_time": 3.885262157055581,
-    "disturbance_weight": 0.00420199041485983,
+    "move_weight": 0.8453710906044661,
+    "reference_time": 3.428678848998052,
+    "disturbance_weight": 0.021764439475986257,
 }
 #: Competitors tuned to meet the constraints ``improved`` is held to (label → kind, parameters);
 #: the parameters apply unchanged on every scenario, as pid-2dof-robust's do.

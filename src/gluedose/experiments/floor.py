@@ -51,7 +51,7 @@ import numpy as np
 from gluedose.errors import ConfigError
 from gluedose.metrics import compute_metrics, iae_lower_bound
 from gluedose.plants import DiscretePlant, discretise, plant_advance
-from gluedose.simulation import Actuator, Scenario, scenario_signals, simulate
+from gluedose.simulation import U_BOUND, Actuator, Scenario, scenario_signals, simulate
 
 __all__ = ["FloorSolution", "Playback", "floor", "solve_floor"]
 
@@ -238,7 +238,9 @@ def solve_floor(sc: Scenario, *, servo: bool = False, preview: bool = False) -> 
     Raises
     ------
     ConfigError
-        If an LP does not solve (one always has a solution: any input within the limits).
+        If an LP does not solve (one always has a solution: any input within the limits), or,
+        without pump limits, the optimal input is beyond what the engine accepts from a
+        controller (``U_BOUND``; paper-scale's third-order model at 1 ms needs ≈ 5e12).
     """
     import time
 
@@ -268,6 +270,11 @@ def solve_floor(sc: Scenario, *, servo: bool = False, preview: bool = False) -> 
             plant_advance(plant.params, px, ua_prev + d[k])
     seconds = time.perf_counter() - start
     played = simulate(run, controller=Playback(u))
+    if played.diverged:  # only without pump limits: the optimum is a deadbeat input
+        raise ConfigError(
+            f"{sc.source}: without pump limits the optimal input reaches "
+            f"{float(np.max(np.abs(u))):.3g}, beyond what the engine accepts from a controller "
+            f"(|u| <= {U_BOUND:g}); give [actuator] u_min and u_max")
     iae = float(compute_metrics(played)["iae"])
     return FloorSolution(iae=iae, u=u, y=played.y, seconds=seconds, stages=1 if preview else
                          len(_levels(r)))
