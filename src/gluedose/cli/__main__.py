@@ -12,8 +12,8 @@ from gluedose import __version__
 from gluedose.errors import GluedoseError
 
 #: The command modules, in the order of ``gluedose --help``; each has ``add_parser(sub)``.
-_MODULES = ["_commands", "_sweep", "_reproduce", "_identify", "_tune", "_runtime", "_history",
-            "_users", "_audit", "_line"]
+_MODULES = ["_commands", "_sweep", "_reproduce", "_identify", "_tune", "_floor", "_runtime",
+            "_history", "_users", "_audit", "_line"]
 #: Commands whose module is light to import (no numba, scipy or matplotlib): parsed alone, so
 #: ``gluedose history`` answers in well under a second.
 _LIGHT = {"history": "_history", "audit": "_audit", "users": "_users"}
