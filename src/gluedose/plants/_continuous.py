@@ -132,12 +132,13 @@ class ContinuousPlant:
             g = np.where(small, seconds * (1 + x / 2), (e - 1) / np.where(small, 1.0, lam))
             phi_m = ((vec * e) @ self._vinv).real
             gam_v = (vec @ (g * vinv_b)).real
-            return ([[float(phi_m[i, j]) for j in range(n)] for i in range(n)],
-                    [float(gam_v[i]) for i in range(n)])
-        with single_threaded_blas():
-            m = expm(self._aug * seconds)
-        got = ([[float(m[i, j]) for j in range(n)] for i in range(n)],
-               [float(m[i, n]) for i in range(n)])
+            got = ([[float(phi_m[i, j]) for j in range(n)] for i in range(n)],
+                   [float(gam_v[i]) for i in range(n)])
+        else:
+            with single_threaded_blas():
+                m = expm(self._aug * seconds)
+            got = ([[float(m[i, j]) for j in range(n)] for i in range(n)],
+                   [float(m[i, n]) for i in range(n)])
         if len(self._cache) >= _CACHE_MAX:
             self._cache.clear()
         self._cache[h] = got
@@ -159,14 +160,21 @@ class ContinuousPlant:
         self._x = new
 
     # -- inputs and integration ------------------------------------------------------------
-    def set_input_ticks(self, t: int, v: float) -> None:
-        """v changes to ``v`` at tick ``t`` (not earlier than the last change, not in the past)."""
+    def set_input_ticks(self, t: int, v: float, delay: int | None = None) -> None:
+        """v changes to ``v`` at tick ``t`` (not earlier than the last change, not in the past).
+
+        ``delay`` [ticks]: this change's dead time, for a plant whose dead time drifts (default
+        the model's); a change never overtakes the one queued before it.
+        """
         if not np.isfinite(v):
             raise InvalidSignalError(f"plant input must be a finite number, got {v!r}")
         if t < self._last_set or t < self._t:
             raise ValueError(f"input changes must be in time order: {t} after {self._last_set}")
         self._last_set = t
-        self._queue.append((t + self._delay, float(v)))
+        due = t + (self._delay if delay is None else max(0, int(delay)))
+        if self._queue and due < self._queue[-1][0]:
+            due = self._queue[-1][0]
+        self._queue.append((max(due, self._t), float(v)))
 
     def set_input(self, t: float, v: float) -> None:
         """v changes to ``v`` at time ``t`` [s] (it reaches the plant at t + τ)."""

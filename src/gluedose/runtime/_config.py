@@ -33,6 +33,10 @@ A CONFIG is recognised by its ``[runtime]`` table (a scenario file has none)::
                                      # readback_samples, alarm_off_delay, initial_mode, name
     [io]                             # timeout, connect_timeout, backoff_min, backoff_max,
                                      # drop_after
+    [health]                         # the pump's health (on by default): enabled, gain_limit,
+                                     # dead_time_limit, lag_limit, window, decimation,
+                                     # confidence, on_delay, off_delay, warmup, report,
+                                     # dead_time_span (gluedose.health.HealthConfig)
     [opcua.pv]   node = "ns=3;s=\\"DB_Glue\\".\\"Flow\\"", type = "Double", scale = 1, offset = 0
     [opcua.cv]   node = "...", type = "Float"
     [opcua.readback]                 optional: the pump's actual value (a VFD's frequency),
@@ -54,7 +58,7 @@ from __future__ import annotations
 
 import math
 import tomllib
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +67,7 @@ import numpy as np
 from gluedose._tables import TableReader
 from gluedose.blocks._loop import LoopConfig
 from gluedose.errors import ConfigError
+from gluedose.health import HealthConfig
 from gluedose.runtime._adapters import ADAPTERS, parse_plant
 from gluedose.runtime._faults import FaultSchedule, load_faults
 from gluedose.simulation import Scenario, load_scenario
@@ -75,7 +80,7 @@ PRIORITIES = ("fifo", "nice", "normal")
 _RUNTIME_KEYS = {"scenario", "plant", "controller", "period", "duration", "clock", "speed",
                  "faults", "watchdog", "out", "connect_timeout", "priority", "pv_unit",
                  "cv_unit", "serve", "hmi", "users", "pki", "insecure"}
-_TOP = {"runtime", "controller", "loop", "io"} | {a.table for a in ADAPTERS.values()}
+_TOP = {"runtime", "controller", "loop", "io", "health"} | {a.table for a in ADAPTERS.values()}
 _LOOP_KEYS = {f.name for f in fields(LoopConfig)} - {"period"}
 _IO_KEYS = {"timeout", "connect_timeout", "backoff_min", "backoff_max", "drop_after"}
 
@@ -121,6 +126,7 @@ class RunSettings:
     users: Path | None = None
     pki: Path | None = None
     insecure: bool = False
+    health: HealthConfig = field(default_factory=HealthConfig)
 
     @property
     def scheme(self) -> str:
@@ -289,6 +295,24 @@ def _io_config(top: TableReader) -> IOConfig:
     return io
 
 
+def parse_health(top: TableReader) -> HealthConfig:
+    """The ``[health]`` table (every key optional; the defaults of :class:`HealthConfig`)."""
+    t = top.table("health")
+    keys = tuple(f.name for f in fields(HealthConfig))
+    vals: dict[str, Any] = {}
+    for key in keys:
+        if not t.has(key):
+            continue
+        if key == "enabled":
+            vals[key] = t.boolean(key, True)
+        elif key == "decimation":
+            vals[key] = t.integer(key, 1, minimum=1)
+        else:
+            vals[key] = t.number(key)
+    t.done(keys)
+    return t.build(HealthConfig, **vals)
+
+
 def is_runtime_config(path: str) -> bool:
     """Whether ``path`` is a TOML file with a ``[runtime]`` table."""
     p = Path(path)
@@ -424,13 +448,14 @@ def build_settings(target: str | None, *, plant: str | None = None,
     loop = _loop_config(sc, per, top, twin=scheme == "twin")
     io = _io_config(top)
     tags = _tags(top)
+    health = parse_health(top)
     top.done(tuple(sorted(_TOP)))
     settings = RunSettings(
         scenario=sc, scenario_given=scenario_given, plant=plant_s, kind=kind, params=params,
         period=per, cycles=cycles, clock=clk, speed=spd, faults=schedule, watchdog=wd,
         out=out_dir, loop=loop, io=io, tags=tags, source=source,
         scenario_ref=scenario_ref or DEFAULT_SCENARIO, connect_timeout=conn, priority=prio,
-        pv_unit=f_units[0], cv_unit=f_units[1], **svc,
+        pv_unit=f_units[0], cv_unit=f_units[1], health=health, **svc,
     )
     if clk == "realtime" and not settings.io_timeout < per / spd:
         raise ConfigError(f"{source}: [io].timeout ({settings.io_timeout!r} s) must be shorter "

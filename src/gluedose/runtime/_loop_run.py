@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from gluedose.blocks import AlarmConfig, Commands, Event, LoopBlock, LoopOutput
+from gluedose.blocks import PV_BAD, AlarmConfig, Commands, Event, LoopBlock, LoopOutput
 from gluedose.blocks._status import BIT_NAMES
 from gluedose.errors import ConfigError
+from gluedose.health import PARAMETERS, HealthEstimate, HealthEstimator
 from gluedose.metrics import RunAccumulator
 from gluedose.runtime._config import RunSettings
 from gluedose.runtime._core import Actuator, LoopStep, runtime_controller
@@ -120,6 +121,14 @@ class LoopRun:
         self.block.add_alarm(AlarmConfig(id="watchdog", priority="high",
                                          message="the plant's watchdog tripped: pump at its "
                                          "safe value"))
+        self.health: HealthEstimator | None = None
+        self._health_next = 0.0
+        if s.health.enabled:
+            self.health = HealthEstimator(sc.design_model, s.period, s.health)
+            for p in PARAMETERS:
+                self.block.add_alarm(AlarmConfig(
+                    id=f"health:{p}", priority="medium", message=self.health.message(p),
+                    on_delay=s.health.on_delay, off_delay=s.health.off_delay))
         sig = scenario_signals(sc)
         self._r = sig.r.tolist()
         self._r_clean = sig.r_clean.tolist()
@@ -189,6 +198,8 @@ class LoopRun:
         out = block.finish(out, ok)
         events = out.events
         events.extend(link.drain_events())
+        if self.health is not None:
+            self._health(out, ok, events)
         if any(c.setpoint is not None for c in commands):
             self._operator_sp = True
         self._record(out, sample, j, tm.late * 1e3, events)
@@ -210,6 +221,31 @@ class LoopRun:
                 events.append(Event("watchdog", "the plant's watchdog cleared"))
             self._watchdog = sample.watchdog
         block.set_condition("watchdog", bool(self._watchdog))
+
+    def _health(self, out: LoopOutput, wrote: bool, events: list[Event]) -> None:
+        """Feed the health estimator this period's applied u and measured y; its alarms.
+
+        A failed write or a PV the block refused is a gap for the estimator; the alarm
+        conditions take effect in the block's next period (on-delay ``[health].on_delay``).
+        A ``health`` event carries the estimate every ``[health].report`` seconds.
+        """
+        h = self.health
+        assert h is not None  # the caller checks
+        y = out.pv_raw if out.pv is not None and not out.status & PV_BAD else None
+        est = h.update(out.cv_applied if wrote else math.nan, y)
+        if est is None:
+            return
+        for p in PARAMETERS:
+            active = h.conditions[p]
+            self.block.set_condition(f"health:{p}", active, h.message(p) if active else None)
+        if est.t >= self._health_next:
+            events.append(Event("health", est.text))
+            self._health_next = est.t + self.settings.health.report
+
+    @property
+    def health_estimate(self) -> HealthEstimate | None:
+        """The health estimator's latest estimate (None: off, or none yet)."""
+        return self.health.estimate if self.health is not None else None
 
     def _record(self, out: LoopOutput, sample: PlantSample | None, j: int,
                 late_ms: float | None, events: Iterable[Event]) -> None:

@@ -115,6 +115,8 @@ class Twin:
         self.tripped = False
         self.log = TwinLog(faults=[FaultRecord(f.kind, f.start, f.duration, f.value)
                                    for f in self.faults.faults])
+        self._wear = self.faults.has_wear
+        self._delay0 = round(sc.simulated_model.dead_time / TICK)
         self._frozen_value: dict[int, float] = {}
         self._stuck_value: dict[int, float] = {}
 
@@ -139,7 +141,7 @@ class Twin:
         while self._next_j * dts <= t:
             j = self._next_j
             plant.advance_to_ticks(j * dts)
-            plant.set_input_ticks(j * dts, self.pump + self._d[j % self._n])
+            self._input(j * dts, self._d[j % self._n])
             self._next_j = j + 1
         plant.advance_to_ticks(t)
 
@@ -151,7 +153,25 @@ class Twin:
     def _set_pump(self, t: int, u: float) -> None:
         self.pump = u
         j = t // self._dts
-        self.plant.set_input_ticks(t, u + self._d[j % self._n])
+        self._input(t, self._d[j % self._n])
+
+    def _input(self, t: int, d: float) -> None:
+        """The plant input v = pump + d changes at tick ``t`` (a worn pump: gain·pump + d)."""
+        if not self._wear:
+            self.plant.set_input_ticks(t, self.pump + d)
+            return
+        gain, dead = self.faults.wear(t * TICK)
+        for i, f in enumerate(self.faults.faults):
+            if f.kind == "wear" and t * TICK >= f.start and self.log.faults[i].first_seen is None:
+                self._note(i, t)
+        self.plant.set_input_ticks(t, gain * self.pump + d,
+                                   delay=self._delay0 + round(dead / TICK))
+
+    def wear(self) -> tuple[float, float]:
+        """The plant's gain and dead time [s] now (the scenario's, worn by ``wear`` faults)."""
+        gain, dead = self.faults.wear(self.time)
+        return gain * self.scenario.simulated_model.dc_gain, \
+            self.scenario.simulated_model.dead_time + dead
 
     # -- PLC I/O ----------------------------------------------------------------------------
     def poll(self) -> int:
@@ -253,7 +273,9 @@ class Twin:
             "reads": self.log.reads,
             "commands": self.log.commands,
             "faults": [
-                {"kind": f.kind, "start": f.start, "duration": f.duration, "value": f.value,
+                {"kind": f.kind, "start": f.start,
+                 "duration": f.duration if math.isfinite(f.duration) else None,
+                 "value": f.value,
                  "applied": f.first_seen is not None, "first_seen": f.first_seen,
                  "first_seen_wall": f.first_seen_wall, "hits": f.hits}
                 for f in self.log.faults
@@ -261,5 +283,7 @@ class Twin:
             "watchdog_trips": list(self.log.watchdog_trips),
             "watchdog_clears": list(self.log.watchdog_clears),
             "pump": self.pump,
+            **({"wear": dict(zip(("gain", "dead_time"), self.wear(), strict=True))}
+               if self._wear else {}),
             "state": np.asarray(self.plant.state).tolist(),
         }
