@@ -10,6 +10,7 @@ from gluedose import __version__
 from gluedose.cli import (
     _audit,
     _commands,
+    _health,
     _identify,
     _reproduce,
     _runtime,
@@ -19,7 +20,8 @@ from gluedose.cli import (
 )
 from gluedose.errors import GluedoseError
 
-_MODULES = [_commands, _sweep, _reproduce, _identify, _tune, _runtime, _users, _audit]
+_MODULES = [_commands, _sweep, _reproduce, _identify, _tune, _runtime, _users, _audit,
+            _health]
 try:  # the dosing-line and report commands live in their own modules
     from gluedose.cli import _line
 

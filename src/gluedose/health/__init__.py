@@ -6,5 +6,22 @@ from gluedose.health._estimator import (
     HealthEstimate,
     HealthEstimator,
 )
+from gluedose.health._report import (
+    HealthAlarm,
+    HealthHistory,
+    health_history,
+    parse_health_text,
+    trend_table,
+)
 
-__all__ = ["PARAMETERS", "HealthConfig", "HealthEstimate", "HealthEstimator"]
+__all__ = [
+    "PARAMETERS",
+    "HealthAlarm",
+    "HealthConfig",
+    "HealthEstimate",
+    "HealthEstimator",
+    "HealthHistory",
+    "health_history",
+    "parse_health_text",
+    "trend_table",
+]

@@ -40,11 +40,17 @@ Estimator (closed loop, output error over a bank, O(1) per sample)
    (W₂/W) from the curvature of J, with the same inflation; K's interval includes what θ and
    f's uncertainty moves it by. The interval is ``z`` standard errors (``confidence``).
 
-Alarms: ``health:gain`` when the gain's whole interval is beyond ``±gain_limit`` (relative to
-the design), ``health:dead_time`` when the dead time's is beyond ``θ_design + dead_time_limit``,
-``health:lag`` when the lag's is beyond ``±lag_limit`` (relative); never before the window
+Alarms (a one-sided test at ``confidence``: the estimate beyond the limit by z₁·σ, z₁ = 1.645
+at 0.95): ``health:gain`` when the gain is beyond ``±gain_limit`` (relative to the design),
+``health:dead_time`` when the dead time is beyond ``θ_design + dead_time_limit``,
+``health:lag`` when the lag is beyond ``±lag_limit`` (relative); never before the window
 filled (``warmup``). The runtime gives them to the loop block's ISA-18.2 alarms with
 ``on_delay``, so a condition that flickers makes one alarm.
+
+Robustness: the samples are weighted by Huber's rule on the best cell's residual against its
+robust scale (a step of the disturbance is something the pump did not do), and the design's
+lag is kept for the gain and the dead time unless the lag's interval misses it by more than
+3 % (the lag estimate then carries a disturbance's bias that the gain would inherit twice).
 """
 
 from __future__ import annotations
@@ -67,6 +73,9 @@ _THETA_BELOW = 1.5  # [s] dead times searched below the design's
 _BATCH_S = 20.0  # [s] batch of the batch-means variance (longer than the residual's memory)
 _EVAL_S = 1.0  # [s] estimate and alarm conditions refreshed this often
 _HP = 6.0  # high-pass corner × the dominant lag
+_HUBER = 1.5  # residuals beyond this many robust scales are down-weighted
+_SCALE_S = 60.0  # [s] memory of the robust scale
+_LAG_MARGIN = 0.03  # the design's lag is kept unless the estimate's CI misses it by this
 _LP = 5.0  # low-pass corner / the high-pass corner
 
 
@@ -91,7 +100,7 @@ class HealthConfig:
     confidence : float
         Level of the confidence intervals, in (0.5, 1) (default 0.95).
     on_delay, off_delay : float
-        ISA-18.2 delays of the health alarms [s] (default 60 and 60).
+        ISA-18.2 delays of the health alarms [s] (default 30 and 60).
     warmup : float or None
         No alarm before this much plant time [s] (default two windows).
     report : float
@@ -107,7 +116,7 @@ class HealthConfig:
     window: float = 300.0
     decimation: int | None = None
     confidence: float = 0.95
-    on_delay: float = 60.0
+    on_delay: float = 30.0
     off_delay: float = 60.0
     warmup: float | None = None
     report: float = 60.0
@@ -164,6 +173,9 @@ class HealthEstimate:
         Share of the band-passed flow the model explains, 1 − J/Σ(Ly)².
     valid : bool
         The window is full and the best cell is inside the searched grid.
+    lag_kept : bool
+        The data allow the design's lag (its interval covers it): gain and dead time come
+        from the fit with the lag held at the design's (``model=design-lag`` in the text).
     """
 
     t: float
@@ -184,7 +196,8 @@ class HealthEstimate:
         return (f"gain={self.gain:.5g} ±{self.gain_ci:.3g} rel={100 * self.gain_rel:+.2f}% "
                 f"lag={self.lag:.4g} ±{self.lag_ci:.3g} s "
                 f"dead_time={self.dead_time:.4f} ±{self.dead_time_ci:.3g} s "
-                f"fit={self.fit:.3f}{'' if self.valid else ' (not yet valid)'}")
+                f"fit={self.fit:.3f}{' model=design-lag' if self.lag_kept else ''}"
+                f"{'' if self.valid else ' (not yet valid)'}")
 
 
 def _scaled(model: LinearModel, f: float) -> tuple[np.ndarray, np.ndarray]:
@@ -386,10 +399,13 @@ class HealthEstimator:
         self._g = 0.0
         self._gn = 0
         self._v = 0.0
+        self._scale = 0.0  # robust scale of the residual (mean |e|, forgetting over 60 s)
+        self._scale_lam = math.exp(-ts / _SCALE_S)
         self._best = (nf // 2, int(np.searchsorted(self.lags, round(self.theta_ref / ts))))
         self._kbest = 1.0
         self._eval = max(1, round(_EVAL_S / ts))
-        self._z = NormalDist().inv_cdf(0.5 + cfg.confidence / 2.0)
+        self._z = NormalDist().inv_cdf(0.5 + cfg.confidence / 2.0)  # two-sided interval
+        self._one_sided = NormalDist().inv_cdf(cfg.confidence) / self._z  # the alarm's test
         self.warmup = cfg.warmup if cfg.warmup is not None else 2.0 * cfg.window
         # block accumulation
         self._su = 0.0
@@ -449,26 +465,37 @@ class HealthEstimator:
         self._pos = (self._pos + 1) % n
         ring[self._pos] = lz
         if bad:
-            self._gap = self._settle
+            self._gap = max(self._gap, self._settle)
             return
+        xs = ring[(self._pos - self.lags) % n].T  # (f, θ): L z_f read θ/ts blocks back
+        # the best cell's residual against its robust scale s (mean |e| over _SCALE_S,
+        # winsorised): a residual beyond _HUBER·s — something the pump did not do, a step of
+        # the disturbance, a bump — counts as _HUBER·s/|e| of a sample (Huber)
+        p, q = self._best
+        xb = float(xs[p, q])
+        e = ly - self._kbest * xb
+        scale = self._scale
+        self._scale = abs(e) if scale == 0 else \
+            self._scale_lam * scale + (1 - self._scale_lam) * min(abs(e), _HUBER * scale)
         if self._gap > 0:
             self._gap -= 1
             return
-        xs = ring[(self._pos - self.lags) % n].T  # (f, θ): L z_f read θ/ts blocks back
+        w = 1.0
+        if scale > 0 and abs(e) > _HUBER * scale:
+            w = _HUBER * scale / abs(e)
         lam = self.lam
+        wx = w * xs
         self._sxx *= lam
-        self._sxx += xs * xs
+        self._sxx += wx * xs
         self._sxy *= lam
-        self._sxy += xs * ly
+        self._sxy += wx * ly
         self._s2xx *= lam * lam
-        self._s2xx += xs * xs
-        self._syy = lam * self._syy + ly * ly
-        self._w = lam * self._w + 1.0
-        self._w2 = lam * lam * self._w2 + 1.0
-        # the best cell's score x·e, summed per batch (batch-means variance)
-        p, q = self._best
-        xb = float(xs[p, q])
-        self._g += xb * (ly - self._kbest * xb)
+        self._s2xx += wx * wx
+        self._syy = lam * self._syy + w * ly * ly
+        self._w = lam * self._w + w
+        self._w2 = lam * lam * self._w2 + w * w
+        # the best cell's weighted score w·x·e, summed per batch (batch-means variance)
+        self._g += w * xb * e
         self._gn += 1
         if self._gn == self._batch:
             self._v = lam ** (2 * self._batch) * self._v + self._g * self._g
@@ -491,7 +518,8 @@ class HealthEstimator:
         fixed = _refine(self, j, k, p0, int(np.argmin(j[p0])), False)
         f_hat, var_lf = free.f, free.var_lf
         lag_kept = nf < 3 or (free.interior and
-                              abs(math.log(f_hat)) <= self._z * math.sqrt(var_lf))
+                              abs(math.log(f_hat)) <= self._z * math.sqrt(var_lf) +
+                              _LAG_MARGIN)
         use = fixed if lag_kept else free
         self._best = (use.p, use.q)
         self._kbest = use.k_cell
@@ -513,16 +541,21 @@ class HealthEstimator:
         return est
 
     def _conditions(self, e: HealthEstimate) -> dict[str, bool]:
-        """Whether each parameter is beyond its limit with its whole interval."""
+        """Whether each parameter is beyond its limit (one-sided test at ``confidence``).
+
+        The estimate must be beyond the limit by ``z₁·σ`` (z₁ the one-sided quantile of the
+        level, 1.645 at 0.95): "the drift is past the limit" with that confidence.
+        """
         cfg = self.config
         if not e.valid:
             return dict.fromkeys(PARAMETERS, False)
-        ci_rel = e.gain_ci / abs(self.gain_ref)
+        one = self._one_sided
+        ci_rel = one * e.gain_ci / abs(self.gain_ref)
         gain = e.gain_rel + ci_rel < -cfg.gain_limit or e.gain_rel - ci_rel > cfg.gain_limit
-        dead = e.dead_time - e.dead_time_ci > self.theta_ref + cfg.dead_time_limit
+        dead = e.dead_time - one * e.dead_time_ci > self.theta_ref + cfg.dead_time_limit
         lag = False
         if math.isfinite(self.lag_ref):
-            rel, ci = e.lag / self.lag_ref - 1.0, e.lag_ci / self.lag_ref
+            rel, ci = e.lag / self.lag_ref - 1.0, one * e.lag_ci / self.lag_ref
             lag = rel + ci < -cfg.lag_limit or rel - ci > cfg.lag_limit
         return {"gain": gain, "lag": lag, "dead_time": dead}
 
