@@ -17,11 +17,12 @@ from gluedose.cli import (
     _sweep,
     _tune,
     _users,
+    _whatif,
 )
 from gluedose.errors import GluedoseError
 
 _MODULES = [_commands, _sweep, _reproduce, _identify, _tune, _runtime, _users, _audit,
-            _health]
+            _health, _whatif]
 try:  # the dosing-line and report commands live in their own modules
     from gluedose.cli import _line
 

@@ -559,6 +559,17 @@ class HealthEstimator:
             lag = rel + ci < -cfg.lag_limit or rel - ci > cfg.lag_limit
         return {"gain": gain, "lag": lag, "dead_time": dead}
 
+    def identified_model(self) -> LinearModel | None:
+        """The plant as estimated now: K·H(f·s)/s^m·e^{−θ s} (None before an estimate)."""
+        e = self.estimate
+        if e is None:
+            return None
+        f = e.lag / self.lag_ref if math.isfinite(self.lag_ref) else 1.0
+        num, den = _scaled(self.model, f)
+        k = e.gain / self.gain_ref  # relative to the design
+        return LinearModel(tuple(float(v) for v in num * k), tuple(float(v) for v in den),
+                           dead_time=max(0.0, e.dead_time))
+
     def message(self, parameter: str) -> str:
         """What the alarm of ``parameter`` says about the latest estimate."""
         e, cfg = self.estimate, self.config
