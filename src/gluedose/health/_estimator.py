@@ -24,7 +24,7 @@ Estimator (closed loop, output error over a bank, O(1) per sample)
    candidates ``θ_j`` (every T over the span) are that output read ``θ_j/T`` blocks back from a
    ring. Output error: the measured flow never enters a regressor, so the flowmeter noise does
    not bias the estimate even in closed loop (the dead time decouples the noise from ``u``).
-3. A band-pass ``L`` (Butterworth, 2nd-order high-pass at 4/τ_dominant, 2nd-order low-pass at
+3. A band-pass ``L`` (Butterworth, 2nd-order high-pass at 6/τ_dominant, 2nd-order low-pass at
    five times that) on both the measured and the modelled output removes what the pump does
    not explain: the slow input disturbance the controller fights (which a plain fit would
    read as a lower gain) and the noise above the plant's bandwidth.
@@ -33,12 +33,13 @@ Estimator (closed loop, output error over a bank, O(1) per sample)
        Sxx ← λ Sxx + x²,  Sxy ← λ Sxy + x·Ly,  Syy ← λ Syy + (Ly)²,   x = L z_i(k − θ_j/T)
        K_ij = Sxy / Sxx,  J_ij = Syy − Sxy·K_ij          (the residual of the best K)
 
-   The cell of least J wins; θ and f are refined by a parabola through the neighbours of J.
+   The cell of least J wins; θ and ln f are refined by a quadratic through its 3×3
+   neighbourhood (cross term included: K, f and θ trade off along a ridge).
 5. Confidence: σ² = J/W (W = Σ weights), var(K) = σ² Σw²x²/(Σwx²)², inflated by the ratio
    of a batch-means estimate of the score's variance (the residual is coloured by L and by the
-   disturbance) to the white one; var(θ) = 2σ²/J''_θ · (W₂/W) and var(ln f) = 2σ²/J''_f ·
-   (W₂/W) from the curvature of J, with the same inflation; K's interval includes what θ and
-   f's uncertainty moves it by. The interval is ``z`` standard errors (``confidence``).
+   disturbance) to the white one; cov(θ, ln f) = 2σ²·(W₂/W)·H⁻¹ from the Hessian H of J,
+   with the same inflation; K's interval includes what θ and f's uncertainty moves it by. The
+   reported interval is ``z`` standard errors (two-sided at ``confidence``).
 
 Alarms (a one-sided test at ``confidence``: the estimate beyond the limit by z₁·σ, z₁ = 1.645
 at 0.95): ``health:gain`` when the gain is beyond ``±gain_limit`` (relative to the design),
