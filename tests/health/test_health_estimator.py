@@ -122,3 +122,25 @@ def test_bad_settings_are_refused_naming_the_key(kwargs, what):
     with pytest.raises(ConfigError, match=None) as exc:
         HealthConfig(**kwargs)
     assert what in str(exc.value)
+
+
+def test_a_drift_at_its_limit_is_one_alarm_not_one_per_wobble():
+    from gluedose.health import HealthEstimate
+
+    design = load_scenario("plant-scale-noisy").plant_model
+    h = HealthEstimator(design, PERIOD)
+
+    def est(rel, ci=0.005, valid=True):
+        return HealthEstimate(t=0.0, gain=1 + rel, gain_ci=ci, gain_rel=rel, lag=LAG,
+                              lag_ci=0.1, dead_time=3.73, dead_time_ci=0.01, fit=1.0,
+                              valid=valid)
+
+    seq = [-0.098, -0.106, -0.099, -0.101, -0.104, est(-0.2, valid=False), -0.097, -0.09]
+    states = []
+    for x in seq:
+        e = x if not isinstance(x, float) else est(x)
+        h.conditions = h._conditions(e)
+        states.append(h.conditions["gain"])
+    # raised at −10.6 % (beyond −10 % by 1.645σ), held at −9.7 % and through an invalid
+    # estimate, cleared once confidently back inside (−9.0 %: inside by more than 1.645σ)
+    assert states == [False, True, True, True, True, True, True, False]

@@ -544,21 +544,33 @@ class HealthEstimator:
     def _conditions(self, e: HealthEstimate) -> dict[str, bool]:
         """Whether each parameter is beyond its limit (one-sided test at ``confidence``).
 
-        The estimate must be beyond the limit by ``z₁·σ`` (z₁ the one-sided quantile of the
-        level, 1.645 at 0.95): "the drift is past the limit" with that confidence.
+        Raised when the estimate is beyond the limit by ``z₁·σ`` (z₁ the one-sided quantile
+        of the level, 1.645 at 0.95): "the drift is past the limit" with that confidence.
+        Cleared only when it is back inside by as much (a deadband of twice the test's
+        margin: a drift that sits at its limit makes one alarm, not one per wobble). An
+        estimate that is not valid (no excitation) holds the conditions as they were.
         """
-        cfg = self.config
+        cfg, was = self.config, self.conditions
         if not e.valid:
-            return dict.fromkeys(PARAMETERS, False)
+            return dict(was)
         one = self._one_sided
-        ci_rel = one * e.gain_ci / abs(self.gain_ref)
-        gain = e.gain_rel + ci_rel < -cfg.gain_limit or e.gain_rel - ci_rel > cfg.gain_limit
-        dead = e.dead_time - one * e.dead_time_ci > self.theta_ref + cfg.dead_time_limit
-        lag = False
+
+        def beyond(value: float, ci: float, lo: float, hi: float, active: bool) -> bool:
+            if active:
+                return not (lo + ci < value < hi - ci)
+            return value + ci < lo or value - ci > hi
+
+        out = {
+            "gain": beyond(e.gain_rel, one * e.gain_ci / abs(self.gain_ref), -cfg.gain_limit,
+                           cfg.gain_limit, was["gain"]),
+            "dead_time": beyond(e.dead_time, one * e.dead_time_ci, -math.inf,
+                                self.theta_ref + cfg.dead_time_limit, was["dead_time"]),
+            "lag": False,
+        }
         if math.isfinite(self.lag_ref):
-            rel, ci = e.lag / self.lag_ref - 1.0, one * e.lag_ci / self.lag_ref
-            lag = rel + ci < -cfg.lag_limit or rel - ci > cfg.lag_limit
-        return {"gain": gain, "lag": lag, "dead_time": dead}
+            out["lag"] = beyond(e.lag / self.lag_ref - 1.0, one * e.lag_ci / self.lag_ref,
+                                -cfg.lag_limit, cfg.lag_limit, was["lag"])
+        return out
 
     def identified_model(self) -> LinearModel | None:
         """The plant as estimated now: K·H(f·s)/s^m·e^{−θ s} (None before an estimate)."""
