@@ -13,7 +13,7 @@ from gluedose.errors import GluedoseError
 
 #: The command modules, in the order of ``gluedose --help``; each has ``add_parser(sub)``.
 _MODULES = ["_commands", "_sweep", "_reproduce", "_identify", "_tune", "_floor", "_runtime",
-            "_history", "_users", "_audit", "_line"]
+            "_history", "_users", "_audit", "_line", "_health", "_whatif"]
 #: Commands whose module is light to import (no numba, scipy or matplotlib): parsed alone, so
 #: ``gluedose history`` answers in well under a second.
 _LIGHT = {"history": "_history", "audit": "_audit", "users": "_users"}
