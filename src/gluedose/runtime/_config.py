@@ -70,9 +70,9 @@ import numpy as np
 from gluedose._tables import TableReader
 from gluedose.blocks._loop import LoopConfig
 from gluedose.errors import ConfigError
+from gluedose.health import HealthConfig
 from gluedose.historian import HistorianConfig, default_deviations, parse_historian
 from gluedose.historian._url import parse_url
-from gluedose.health import HealthConfig
 from gluedose.runtime._adapters import ADAPTERS, parse_plant
 from gluedose.runtime._faults import FaultSchedule, load_faults
 from gluedose.simulation import Scenario, load_scenario
