@@ -13,20 +13,28 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 
 from gluedose.controllers import Controller, controller_kinds, td_defaults, td_trajectory
 from gluedose.controllers.kinds.paper_compound import NON_INERT_NN_PARAMS
 from gluedose.experiments.benchmark import ControllerRun, evaluate
-from gluedose.experiments.competitors import competitors_study
-from gluedose.experiments.line_benchmark import line_benchmark, line_pump_robustness
-from gluedose.experiments.robustness import robustness
-from gluedose.line import load_line_scenario
+from gluedose.experiments.reproduce_sections import SECTIONS, compute_section
+from gluedose.experiments.reproduce_store import (
+    STORED_PATH,
+    cache_get,
+    cache_put,
+    fingerprint,
+    load_stored,
+    provenance,
+)
 from gluedose.metrics import compute_metrics
 from gluedose.plants import (
     PAPER_PRINTED_A,
@@ -38,12 +46,6 @@ from gluedose.plants import (
 from gluedose.simulation import Scenario, SimulationResult, load_scenario, simulate
 
 PAPER_KINDS = ("paper-compound", "adrc", "smc")
-LINE_KINDS = ("smith-pi", "pi-simc", "adrc", "improved", "pid-simc")
-LINE_KINDS_FAST = ("smith-pi", "improved")
-LINE_ROBUST_KINDS = ("improved", "smith-pi")
-LINE_ROBUST_SAMPLES = 4  # random pump plants, plus the 8 corners
-ROBUSTNESS_KINDS = ("smith-pi", "improved")
-ROBUSTNESS_SAMPLES, ROBUSTNESS_SAMPLES_FAST = 200, 8
 BASELINES = ("pi-simc", "pid-simc", "smith-pi")
 CON_SETS: dict[str, dict[str, float]] = {
     "Con1": {"c1": 50.0, "c2": 15.0, "kg": 150.0},  # the paper's choice
@@ -132,38 +134,31 @@ class ReproduceOutput:
     """Everything the report shows: the metrics document and the data of every figure.
 
     ``data`` holds, per figure, what its plot function in :mod:`gluedose.report` needs
-    (recordings, runs, robustness rows); this module draws nothing.
+    (recordings, runs, robustness rows); this module draws nothing. ``sections`` holds each
+    long section as an entry (``meta``, ``doc``, ``data``) of the sections file.
     """
 
     doc: dict[str, Any]
     data: dict[str, Any]
     runs: dict[str, list[ControllerRun]]
+    sections: dict[str, Any] = field(default_factory=dict)
 
 
-def run_reproduce(
-    fast: bool = False, progress: Callable[[str], None] | None = None
-) -> ReproduceOutput:
-    """Compute every number of the report and the data of its figures.
+@dataclass
+class _Ctx:
+    fast: bool
+    doc: dict[str, Any]
+    data: dict[str, Any]
+    runs: dict[str, list[ControllerRun]]
+    weak: Scenario  # Figs. 7-10: compound sine only
+    strong: Scenario  # Figs. 11-12: plus the strong disturbance at t = 5 s
 
-    Parameters
-    ----------
-    fast : bool
-        Shorter plant-scale runs (160 s instead of 400 s) and fewer figure variants; every
-        artefact is still produced (used by the test suite).
-    progress : callable, optional
-        Called with a short description before each stage.
-    """
-    say = progress or (lambda _msg: None)
-    doc: dict[str, Any] = {"fast": fast}
-    data: dict[str, Any] = {}
-    base = load_scenario("paper-scale")
-    weak = base.override("disturbance.steps", [])  # Figs. 7-10: compound sine only
-    strong = base  # Figs. 11-12: plus the strong disturbance at t = 5 s
 
-    say("Fig. 4: tracking differentiators")
-    sig_t = np.arange(weak.run.steps) * weak.run.dt
+def _fig4(c: _Ctx) -> None:
     from gluedose.simulation import scenario_signals
 
+    weak = c.weak
+    sig_t = np.arange(weak.run.steps) * weak.run.dt
     sig = scenario_signals(weak)
     r_td, h0 = td_defaults(weak.time_scale, weak.run.dt)
     tds = {
@@ -171,130 +166,355 @@ def run_reproduce(
         "sign_eq8": td_trajectory("sign", sig.r, weak.run.dt, r_td),
         "fhan": td_trajectory("fhan", sig.r, weak.run.dt, r_td, h0),
     }
-    doc["fig4"] = {
+    c.doc["fig4"] = {
         name: {
             "rms_v1_minus_clean": float(np.sqrt(np.mean((v1 - sig.r_clean) ** 2))),
             "max_abs_v2": float(np.max(np.abs(v2))),
         }
         for name, (v1, v2, _) in tds.items()
     }
-    doc["fig4_params"] = {"fhan_r": r_td, "fhan_h0": h0, "linear_r": 12.0 / weak.time_scale}
-    data["fig4"] = (sig_t, sig.r, sig.r_clean, tds)
+    c.doc["fig4_params"] = {"fhan_r": r_td, "fhan_h0": h0, "linear_r": 12.0 / weak.time_scale}
+    c.data["fig4"] = (sig_t, sig.r, sig.r_clean, tds)
 
-    say("Fig. 7: SMC parameter selection Con1-Con5")
-    cons = {name: record(weak, "paper-compound", p) for name, p in CON_SETS.items()}
-    doc["fig7"] = {}
+
+def _fig7(c: _Ctx) -> None:
+    cons = {name: record(c.weak, "paper-compound", p) for name, p in CON_SETS.items()}
+    c.doc["fig7"] = {}
     for name, rec in cons.items():
-        servo = simulate(weak, "paper-compound", CON_SETS[name], servo=True)
+        servo = simulate(c.weak, "paper-compound", CON_SETS[name], servo=True)
         m = compute_metrics(rec.result, servo)
-        doc["fig7"][name] = {**CON_SETS[name], **{k: m[k] for k in
-                             ("iae", "overshoot_pct", "settling_time", "peak_abs_u", "verdict")}}
-    data["fig7"] = (cons, CON_SETS)
+        c.doc["fig7"][name] = {**CON_SETS[name], **{k: m[k] for k in (
+            "iae", "overshoot_pct", "settling_time", "peak_abs_u", "verdict")}}
+    c.data["fig7"] = (cons, CON_SETS)
 
-    say("Fig. 8-10: tracking, NNSO estimate, sliding surface")
-    recs = {k: record(weak, k) for k in PAPER_KINDS}
-    doc["paper_scale"] = {}
+
+def _fig8_10(c: _Ctx) -> None:
+    recs = {k: record(c.weak, k) for k in PAPER_KINDS}
+    c.doc["paper_scale"] = {}
     for k, rec in recs.items():
-        servo = simulate(weak, k, servo=True)
-        doc["paper_scale"][k] = compute_metrics(rec.result, servo)
-        doc["paper_scale"][k]["tracking_error_to_td_after_1s"] = _tracking_error_after(rec)
-    data["fig8"] = (recs,)
-    nns = {name: record(weak, "paper-compound", p) for name, p in NN_SETS.items()}
-    doc["fig9"] = {name: {"params": NN_SETS[name], **_f_stats(rec)} for name, rec in nns.items()}
-    data["fig9"] = (nns,)
-    data["fig10"] = (recs["paper-compound"],)
-    doc["fig10"] = {
-        "max_abs_s_after_1s": float(
-            np.max(np.abs(recs["paper-compound"].s_hat[recs["paper-compound"].result.t >= 1]))
-        )
-    }
+        servo = simulate(c.weak, k, servo=True)
+        c.doc["paper_scale"][k] = compute_metrics(rec.result, servo)
+        c.doc["paper_scale"][k]["tracking_error_to_td_after_1s"] = _tracking_error_after(rec)
+    c.data["fig8"] = (recs,)
+    nns = {name: record(c.weak, "paper-compound", p) for name, p in NN_SETS.items()}
+    c.doc["fig9"] = {name: {"params": NN_SETS[name], **_f_stats(rec)} for name, rec in nns.items()}
+    c.data["fig9"] = (nns,)
+    pc = recs["paper-compound"]
+    c.data["fig10"] = (pc,)
+    c.doc["fig10"] = {"max_abs_s_after_1s": float(np.max(np.abs(pc.s_hat[pc.result.t >= 1])))}
 
-    say("Fig. 11-12: strong disturbance at t = 5 s")
-    recs_strong = {k: record(strong, k) for k in PAPER_KINDS}
-    doc["paper_scale_strong"] = {
+
+def _fig11_12(c: _Ctx) -> None:
+    recs = {k: record(c.strong, k) for k in PAPER_KINDS}
+    c.doc["paper_scale_strong"] = {
         k: {**compute_metrics(rec.result), "tracking_error_to_td_after_1s":
             _tracking_error_after(rec)}
-        for k, rec in recs_strong.items()
+        for k, rec in recs.items()
     }
-    nn_strong = {"NN1": recs_strong["paper-compound"],
-                 "NN4": record(strong, "paper-compound", NN_SETS["NN4"])}
-    doc["fig12"] = {name: _f_stats(rec) for name, rec in nn_strong.items()}
-    data["fig11"] = (recs_strong,)
-    data["fig12"] = (nn_strong,)
+    nn_strong = {"NN1": recs["paper-compound"],
+                 "NN4": record(c.strong, "paper-compound", NN_SETS["NN4"])}
+    c.doc["fig12"] = {name: _f_stats(rec) for name, rec in nn_strong.items()}
+    c.data["fig11"] = (recs,)
+    c.data["fig12"] = (nn_strong,)
 
-    say("the same controllers on the true dead-time plant")
-    true_plant = weak.override("plant.model", "transfer-function")
-    doc["paper_scale_true_plant"] = {}
-    true_recs = {}
-    for k in PAPER_KINDS:
-        true_recs[k] = record(true_plant, k)
-        doc["paper_scale_true_plant"][k] = compute_metrics(true_recs[k].result)
-    data["true_plant"] = (true_recs,)
 
-    say("step size and sign checks")
-    doc["step_size"] = {}
+def _true_plant(c: _Ctx) -> None:
+    true_plant = c.weak.override("plant.model", "transfer-function")
+    recs = {k: record(true_plant, k) for k in PAPER_KINDS}
+    c.doc["paper_scale_true_plant"] = {k: compute_metrics(r.result) for k, r in recs.items()}
+    c.doc["paper_scale_true_plant_dead_time"] = true_plant.simulated_model.dead_time
+    c.data["true_plant"] = (recs,)
+
+
+def _step_size(c: _Ctx) -> None:
+    c.doc["step_size"] = {}
     for label, dt, extra in (
         ("euler_1ms", 0.001, {"discretisation": "euler"}),
         ("euler_2ms", 0.002, {"discretisation": "euler"}),
         ("current_10ms", 0.01, {"discretisation": "current"}),
     ):
-        res = simulate(weak.override("run.dt", dt), "paper-compound", extra)
-        doc["step_size"][label] = {"dt": dt, "verdict": compute_metrics(res)["verdict"],
-                                   "diverged_at": res.diverged_at}
-    res = simulate(weak, "paper-compound", {"paper_signs": True})
-    doc["paper_signs"] = {"diverged_at": res.diverged_at}
+        res = simulate(c.weak.override("run.dt", dt), "paper-compound", extra)
+        c.doc["step_size"][label] = {"dt": dt, "verdict": compute_metrics(res)["verdict"],
+                                     "diverged_at": res.diverged_at}
+    res = simulate(c.weak, "paper-compound", {"paper_signs": True})
+    c.doc["paper_signs"] = {"diverged_at": res.diverged_at}
 
-    kinds = [k for k in (*BASELINES, "adrc", "paper-compound", "improved")
-             if k in controller_kinds()]
-    doc["plant_kinds"] = kinds
-    runs: dict[str, list[ControllerRun]] = {}
-    for name in ("plant-scale", "plant-scale-noise"):
-        say(f"benchmark {name}")
+
+def _benchmark(name: str) -> Callable[[_Ctx], None]:
+    def run(c: _Ctx) -> None:
+        kinds = [k for k in (*BASELINES, "adrc", "paper-compound", "improved")
+                 if k in controller_kinds()]
+        c.doc["plant_kinds"] = kinds
         sc = load_scenario(name)
-        if fast:
-            sc = sc.override("run.duration", 160.0).override("disturbance.steps",
-                                                             [{"time": 120.0, "size": 5.0}])
-        runs[name] = [evaluate(sc, k) for k in kinds]
+        if c.fast:
+            sc = sc.override("run.duration", 160.0).override(
+                "disturbance.steps", [{"time": 120.0, "size": 5.0}])
+        c.runs[name] = [evaluate(sc, k) for k in kinds]
         key = name.replace("-", "_")
-        doc[key] = {r.kind: r.metrics for r in runs[name]}
-        data[key] = (runs[name], sc)
-    data["pump_command"] = (doc,)
+        c.doc[key] = {r.kind: r.metrics for r in c.runs[name]}
+        c.data[key] = (c.runs[name], sc)
 
-    say("robustness: Monte Carlo of the plant around the model")
-    doc["robustness"] = {}
-    samples = ROBUSTNESS_SAMPLES_FAST if fast else ROBUSTNESS_SAMPLES
-    for kind in [k for k in ROBUSTNESS_KINDS if k in kinds]:
-        rep = robustness(load_scenario("plant-scale"), kind, samples)
-        doc["robustness"][kind] = {k: v for k, v in rep.items() if k != "rows"}
-        data[f"robustness_{kind}"] = (rep,)
-    say("on the line: the dosing shift per controller kind")
-    line_sc = load_line_scenario("line-shift")
-    bench = line_benchmark(line_sc, LINE_KINDS_FAST if fast else LINE_KINDS)
-    rob = None if fast else line_pump_robustness(line_sc, LINE_ROBUST_KINDS, LINE_ROBUST_SAMPLES)
-    doc["line"] = {
-        "kinds": {k: {**v["layers"], "lead_s": v["lead_s"], "alarms": v["alarms"]}
-                  for k, v in bench["kinds"].items()},
-        "floor": bench["floor"],
-        "pump_variations": {} if rob is None else {k: v["summary"]
-                                                   for k, v in rob["kinds"].items()},
-        "pump_variation_samples": 0 if rob is None else rob["samples"],
-    }
-    data["line_comparison"] = ({k: v for k, v in bench.items() if k != "results"}, rob)
-    say("against the strongest competitors: pid-2dof, fsp-pi, mpc")
-    doc["competitors"] = competitors_study(fast=fast)
+    return run
 
-    say("a real pump: flowmeter noise and a VFD ramp limit")
-    from gluedose.experiments import real_actuator as ra
 
-    if fast:
-        doc["real_actuator"] = ra.real_actuator(sigmas=ra.FAST_SIGMAS, rates=ra.FAST_RATES,
-                                                samples=ra.FAST_SAMPLES,
-                                                duration=ra.FAST_DURATION)
-    else:
-        doc["real_actuator"] = ra.real_actuator()
-    data["real_actuator"] = (doc["real_actuator"],)
-    doc["findings"] = findings(doc)
-    return ReproduceOutput(doc, data, runs)
+#: The short stages, run in this process in order: (key, title, function, estimate in s on
+#: a 2-core machine with the compiled kernels cached).
+CORE_STAGES: tuple[tuple[str, str, Callable[[_Ctx], None], float], ...] = (
+    ("fig4", "Fig. 4: tracking differentiators", _fig4, 0.5),
+    ("fig7", "Fig. 7: SMC parameter selection Con1-Con5", _fig7, 1.0),
+    ("fig8_10", "Fig. 8-10: tracking, NNSO estimate, sliding surface", _fig8_10, 1.0),
+    ("fig11_12", "Fig. 11-12: strong disturbance at t = 5 s", _fig11_12, 0.5),
+    ("true_plant", "the same controllers on the true dead-time plant", _true_plant, 0.5),
+    ("step_size", "step size and sign checks", _step_size, 0.2),
+    ("plant_scale", "benchmark plant-scale", _benchmark("plant-scale"), 4.0),
+    ("plant_scale_noise", "benchmark plant-scale-noise", _benchmark("plant-scale-noise"), 4.0),
+)
+FIGURES_ESTIMATE = 12.0
+"""Seconds to draw and encode the figures (the CLI's last stage)."""
+DEFAULT_SECTION_ESTIMATE = 120.0
+
+
+class Progress(Protocol):
+    """What :func:`run_reproduce` reports while it works (the CLI prints it)."""
+
+    def plan(self, stages: Sequence[tuple[str, str, float]], jobs: int) -> None:
+        """All stages (key, title, estimated seconds) before the first starts."""
+
+    def start(self, key: str) -> None:
+        """Stage ``key`` starts."""
+
+    def note(self, key: str, text: str) -> None:
+        """Something stage ``key`` is doing (or where its result comes from)."""
+
+    def done(self, key: str) -> None:
+        """Stage ``key`` has finished."""
+
+    def tick(self) -> None:
+        """Nothing new; a chance to refresh the time shown."""
+
+
+class _Quiet:
+    def plan(self, stages: Sequence[tuple[str, str, float]], jobs: int) -> None:
+        pass
+
+    def start(self, key: str) -> None:
+        pass
+
+    def note(self, key: str, text: str) -> None:
+        pass
+
+    def done(self, key: str) -> None:
+        pass
+
+    def tick(self) -> None:
+        pass
+
+
+def _entry(key: str, fast: bool, say: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Compute section ``key`` with its provenance (the fingerprint taken before it runs)."""
+    sec = SECTIONS[key]
+    fp = fingerprint(sec.modules)
+    t0 = time.perf_counter()
+    result = compute_section(key, fast, say)
+    return {"meta": provenance(fp, fast, time.perf_counter() - t0), **result}
+
+
+_WORKER_QUEUE: Any = None
+
+
+def _worker_init(queue: Any) -> None:
+    global _WORKER_QUEUE
+    _WORKER_QUEUE = queue
+
+
+def _worker_entry(key: str, fast: bool) -> dict[str, Any]:
+    queue = _WORKER_QUEUE
+    queue.put(("start", key, ""))
+    return _entry(key, fast, lambda text: queue.put(("note", key, text)))
+
+
+def _resolve(key: str, mode: str, cache_dir: Path | None,
+             stored: Mapping[str, Any]) -> tuple[dict[str, Any] | None, str]:
+    """A section's entry without computing it (cache, then the stored file), and its source."""
+    if mode != "default":
+        return None, "computed"
+    fp = fingerprint(SECTIONS[key].modules)
+    cached = cache_get(cache_dir, key, False, fp)
+    if cached is not None:
+        return cached, "cache"
+    if key in stored:
+        return dict(stored[key]), "stored"
+    return None, "computed"
+
+
+def _mark(entry: dict[str, Any], key: str, source: str) -> dict[str, Any]:
+    fp = fingerprint(SECTIONS[key].modules)
+    changed = fp.changed_since(entry["meta"])
+    meta = entry["meta"]
+    return {"source": source, "current": not changed, "changed_files": changed,
+            "code_hash_now": fp.hash,
+            **{k: meta.get(k) for k in ("computed_at", "commit", "code_hash", "seconds",
+                                        "fast")}}
+
+
+def _estimate(key: str, stored: Mapping[str, Any]) -> float:
+    seconds = stored.get(key, {}).get("meta", {}).get("seconds")
+    return float(seconds) if isinstance(seconds, int | float) else DEFAULT_SECTION_ESTIMATE
+
+
+def run_reproduce(
+    fast: bool = False,
+    progress: Progress | None = None,
+    *,
+    full: bool = False,
+    jobs: int = 1,
+    cache_dir: Path | None = None,
+    stored_path: Path | None = None,
+) -> ReproduceOutput:
+    """Compute every number of the report and the data of its figures.
+
+    Parameters
+    ----------
+    fast : bool
+        Shorter plant-scale runs (160 s instead of 400 s) and fewer figure variants; every
+        artefact is still produced, every section computed (used by the test suite).
+    progress : Progress, optional
+        Told the plan, then each stage's start, notes and end.
+    full : bool
+        Compute the long sections too; by default each comes from the cache (computed by
+        this code before) or from the stored file, marked with its date, commit and whether
+        the code changed since it was stored.
+    jobs : int
+        Processes computing the long sections beside the short stages (1: all in order in
+        this process).
+    cache_dir : Path, optional
+        Where computed sections are kept by code hash (None: no cache).
+    stored_path : Path, optional
+        The stored sections file (default: the one in the package).
+    """
+    out = progress or _Quiet()
+    mode = "fast" if fast else "full" if full else "default"
+    stored = load_stored(stored_path or STORED_PATH) if mode == "default" else {}
+    estimates = load_stored(stored_path or STORED_PATH) if mode != "fast" else {}
+    entries: dict[str, dict[str, Any]] = {}
+    sources: dict[str, str] = {}
+    for key in SECTIONS:
+        entry, sources[key] = _resolve(key, mode, cache_dir, stored)
+        if entry is not None:
+            entries[key] = entry
+    todo = [k for k in SECTIONS if k not in entries]
+    todo.sort(key=lambda k: -_estimate(k, estimates))  # longest first on the workers
+    scale = 0.25 if fast else 1.0
+    plan = [(k, t, e) for k, t, _, e in CORE_STAGES]
+    plan += [(k, SECTIONS[k].title, scale * _estimate(k, estimates) if k in todo else 0.1)
+             for k in SECTIONS]
+    jobs = max(1, min(jobs, len(todo)))
+    out.plan(plan, jobs if todo and jobs > 1 else 0)
+    base = load_scenario("paper-scale")
+    ctx = _Ctx(fast, {"fast": fast}, {}, {}, base.override("disturbance.steps", []), base)
+    with _Workers(todo, fast, jobs, out) as workers:
+        for key, _, fn, _ in CORE_STAGES:
+            out.start(key)
+            fn(ctx)
+            out.done(key)
+            entries.update(workers.poll())
+        entries.update(workers.finish())
+    ctx.data["pump_command"] = (ctx.doc,)
+    for key in SECTIONS:
+        entry = entries[key]
+        if sources[key] == "computed":
+            cache_put(cache_dir, key, entry)
+        elif key not in todo:
+            out.start(key)
+            out.note(key, _source_text(_mark(entry, key, sources[key])))
+            out.done(key)
+    ctx.doc["provenance"] = {k: _mark(entries[k], k, sources[k]) for k in SECTIONS}
+    for key in SECTIONS:
+        ctx.doc.update(entries[key]["doc"])
+        ctx.data.update({name: tuple(args) for name, args in entries[key]["data"].items()})
+    ctx.doc["findings"] = findings(ctx.doc)
+    return ReproduceOutput(ctx.doc, ctx.data, ctx.runs, {k: entries[k] for k in SECTIONS})
+
+
+def _source_text(p: Mapping[str, Any]) -> str:
+    where = f"{p['computed_at']} at commit {p['commit'] or 'unknown'}"
+    if p["source"] == "computed":
+        return f"computed in {p['seconds']:.0f} s"
+    what = "stored result" if p["source"] == "stored" else "cached result"
+    if p["current"]:
+        return f"{what} of {where}; code unchanged since"
+    return (f"STALE {what} of {where}: {len(p['changed_files'])} source files changed since "
+            "(run reproduce --full)")
+
+
+class _Workers:
+    """The long sections, computed in worker processes (or in order here when jobs is 1)."""
+
+    def __init__(self, todo: Sequence[str], fast: bool, jobs: int, out: Progress) -> None:
+        self.todo, self.fast, self.jobs, self.out = list(todo), fast, jobs, out
+        self.pool: Any = None
+        self.futures: dict[str, Any] = {}
+        self.queue: Any = None
+
+    def __enter__(self) -> _Workers:
+        if self.jobs > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            mp = multiprocessing.get_context("spawn")
+            self.queue = mp.Queue()
+            self.pool = ProcessPoolExecutor(self.jobs, mp_context=mp,
+                                            initializer=_worker_init, initargs=(self.queue,))
+            self.futures = {k: self.pool.submit(_worker_entry, k, self.fast) for k in self.todo}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.pool is not None:
+            for fut in self.futures.values():
+                fut.cancel()
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+    def _drain(self) -> None:
+        import queue as queue_mod
+
+        while True:
+            try:
+                what, key, text = self.queue.get_nowait()
+            except queue_mod.Empty:
+                return
+            if what == "start":
+                self.out.start(key)
+            else:
+                self.out.note(key, text)
+
+    def poll(self) -> dict[str, dict[str, Any]]:
+        """Sections finished so far (none in the in-order mode)."""
+        if self.pool is None:
+            return {}
+        self._drain()
+        done = {k: f.result() for k, f in self.futures.items() if f.done()}
+        for key in done:
+            del self.futures[key]
+            self.out.done(key)
+        return done
+
+    def finish(self) -> dict[str, dict[str, Any]]:
+        """Every section, waiting for (or computing) those not yet finished."""
+        if self.pool is None:
+            got = {}
+            for key in self.todo:
+                self.out.start(key)
+                got[key] = _entry(key, self.fast, functools.partial(self.out.note, key))
+                self.out.done(key)
+            return got
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        got = self.poll()
+        while self.futures:
+            wait(list(self.futures.values()), timeout=5.0, return_when=FIRST_COMPLETED)
+            got.update(self.poll())
+            self.out.tick()
+        return got
 
 
 def _best_baseline(doc: dict[str, Any], key: str) -> tuple[str, float]:
