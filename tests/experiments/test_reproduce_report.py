@@ -17,7 +17,7 @@ FIGURES = ["fig4", "fig7", "fig8", "fig9", "fig10", "fig11", "fig12", "true_plan
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    assert main(["reproduce", "--fast", "--out", str(out)]) == 0
+    assert main(["reproduce", "--fast", "--no-cache", "--out", str(out)]) == 0
     doc = json.loads((out / "metrics.json").read_text())
     return out, doc, (out / "report.html").read_text()
 
@@ -62,3 +62,37 @@ def test_findings_state_what_the_paper_s_controller_does(report):
     assert f["plant_scale_paper_compound_verdict"] in ("limit-cycle", "not-settled", "diverged")
     findings = page.split("<h2>Findings</h2>")[1].split("<h2>")[0]
     assert 'data-key="findings.paper_peak_u"' in findings
+
+
+def test_findings_summarise_every_section(report):
+    """The line, the strongest competitors (where improved wins and loses) and the real pump
+    each have their item, every number in it tagged with its metrics.json key."""
+    _, doc, page = report
+    findings = page.split("<h2>Findings</h2>")[1].split("<h2>")[0]
+    for key in ("findings.line.kinds", "findings.competitors.nominal.wins",
+                "findings.competitors.nominal.compared", "real_actuator.cases_passed",
+                "real_actuator.worst_iae_ratio", "findings.robustness_improved_failures"):
+        assert f'data-key="{key}"' in findings, key
+    for layer, row in doc["findings"]["line"]["layers"].items():
+        assert row["best_kind"] in doc["line"]["kinds"]
+        assert f'data-key="findings.line.layers.{layer}.best_mad_pct"' in findings
+    nominal = doc["findings"]["competitors"]["nominal"]
+    assert nominal["compared"] == nominal["wins"] + nominal["losses"] >= 1
+    for name, row in nominal["scenarios"].items():
+        assert (row["outcome"] == "loses") == (row["ratio"] > 1.0)
+        if row["outcome"] == "loses":
+            assert f'data-key="findings.competitors.nominal.scenarios.{name}.best"' in findings
+
+
+def test_computed_sections_are_marked_and_written_with_their_provenance(report):
+    out, doc, page = report
+    assert set(doc["provenance"]) == {"competitors", "real_actuator", "robustness", "line"}
+    for p in doc["provenance"].values():
+        assert p["source"] == "computed"
+        assert p["current"]
+        assert p["fast"]
+    sections = json.loads((out / "sections.json").read_text())["sections"]
+    assert set(sections) == set(doc["provenance"])
+    assert sections["line"]["doc"]["line"] == doc["line"]
+    assert "Where the long sections come from" in page
+    assert "STALE" not in page

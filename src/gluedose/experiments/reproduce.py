@@ -32,8 +32,10 @@ from gluedose.experiments.reproduce_store import (
     cache_get,
     cache_put,
     fingerprint,
+    git_commit,
     load_stored,
     provenance,
+    source_text,
 )
 from gluedose.metrics import compute_metrics
 from gluedose.plants import (
@@ -314,9 +316,10 @@ def _entry(key: str, fast: bool, say: Callable[[str], None] | None = None) -> di
     """Compute section ``key`` with its provenance (the fingerprint taken before it runs)."""
     sec = SECTIONS[key]
     fp = fingerprint(sec.modules)
+    commit = git_commit(fp.files)
     t0 = time.perf_counter()
     result = compute_section(key, fast, say)
-    return {"meta": provenance(fp, fast, time.perf_counter() - t0), **result}
+    return {"meta": provenance(fp, fast, time.perf_counter() - t0, commit), **result}
 
 
 _WORKER_QUEUE: Any = None
@@ -426,7 +429,7 @@ def run_reproduce(
             cache_put(cache_dir, key, entry)
         elif key not in todo:
             out.start(key)
-            out.note(key, _source_text(_mark(entry, key, sources[key])))
+            out.note(key, source_text(_mark(entry, key, sources[key])))
             out.done(key)
     ctx.doc["provenance"] = {k: _mark(entries[k], k, sources[k]) for k in SECTIONS}
     for key in SECTIONS:
@@ -434,17 +437,6 @@ def run_reproduce(
         ctx.data.update({name: tuple(args) for name, args in entries[key]["data"].items()})
     ctx.doc["findings"] = findings(ctx.doc)
     return ReproduceOutput(ctx.doc, ctx.data, ctx.runs, {k: entries[k] for k in SECTIONS})
-
-
-def _source_text(p: Mapping[str, Any]) -> str:
-    where = f"{p['computed_at']} at commit {p['commit'] or 'unknown'}"
-    if p["source"] == "computed":
-        return f"computed in {p['seconds']:.0f} s"
-    what = "stored result" if p["source"] == "stored" else "cached result"
-    if p["current"]:
-        return f"{what} of {where}; code unchanged since"
-    return (f"STALE {what} of {where}: {len(p['changed_files'])} source files changed since "
-            "(run reproduce --full)")
 
 
 class _Workers:
@@ -528,9 +520,9 @@ def findings(doc: dict[str, Any]) -> dict[str, Any]:
     pc = doc["paper_scale"]["paper-compound"]
     f: dict[str, Any] = {
         "paper_peak_u": pc["peak_abs_u"],
-        "paper_steady_u": float(np.nan),
         "paper_tracking_error": pc["tracking_error_to_td_after_1s"],
         "paper_verdict": pc["verdict"],
+        "true_plant_dead_time": doc["paper_scale_true_plant_dead_time"],
         "true_plant_diverged_at": doc["paper_scale_true_plant"]["paper-compound"]["diverged_at"],
         "true_plant_verdict": doc["paper_scale_true_plant"]["paper-compound"]["verdict"],
         "nn1_max_abs_fhat": doc["fig9"]["NN1"]["max_abs_fhat"],
@@ -541,7 +533,6 @@ def findings(doc: dict[str, Any]) -> dict[str, Any]:
         "euler_2ms_verdict": doc["step_size"]["euler_2ms"]["verdict"],
         "paper_signs_diverged_at": doc["paper_signs"]["diverged_at"],
     }
-    f.pop("paper_steady_u")
     best, best_iae = _best_baseline(doc, "plant_scale")
     f["plant_scale_best_baseline"] = best
     f["plant_scale_best_baseline_iae"] = best_iae
@@ -559,10 +550,57 @@ def findings(doc: dict[str, Any]) -> dict[str, Any]:
         f["plant_scale_noise_improved_ratio"] = doc["plant_scale_noise"]["improved"]["iae"] / (
             nbest_iae
         )
+    f.update(section_findings(doc))
+    return f
+
+
+def _line_findings(line: Mapping[str, Any]) -> dict[str, Any]:
+    """Per layer: the kind with the least resin to the wrong particles, improved's, the floor."""
+    out: dict[str, Any] = {"kinds": len(line["kinds"]), "layers": {}}
+    for layer, floor in line["floor"].items():
+        mad = {k: v[layer]["resin_ratio_mad_pct"] for k, v in line["kinds"].items()
+               if v[layer]["resin_ratio_mad_pct"] is not None}
+        best = min(mad, key=lambda k: mad[k])
+        row: dict[str, Any] = {"best_kind": best, "best_mad_pct": mad[best],
+                               "floor_mad_pct": floor["resin_ratio_mad_pct"]}
+        if "improved" in mad:
+            row["improved_mad_pct"] = mad["improved"]
+        varied = line.get("pump_variations", {}).get("improved")
+        if varied:
+            row["improved_worst_varied_mad_pct"] = varied[layer]["worst_mad_pct"]
+        out["layers"][layer] = row
+    return out
+
+
+def _competitor_findings(study: Mapping[str, Any]) -> dict[str, Any]:
+    """Nominal and worst case: per scenario whether improved wins, against whom, by how much."""
+    out: dict[str, Any] = {}
+    for label in ("nominal", "worst"):
+        rows: dict[str, Any] = {}
+        for name, v in study["verdicts"].items():
+            ratio = v[f"ratio_{label}"]
+            if ratio is None:
+                continue
+            rows[name] = {"outcome": "wins" if ratio <= 1.0 else "loses", "ratio": ratio,
+                          "best": v[f"best_{label}"], "best_iae": v[f"best_{label}_iae"],
+                          "improved_iae": v[f"improved_{label}"]}
+        wins = sum(r["outcome"] == "wins" for r in rows.values())
+        out[label] = {"scenarios": rows, "compared": len(rows), "wins": wins,
+                      "losses": len(rows) - wins}
+    return out
+
+
+def section_findings(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """The headline numbers of the long sections present in ``doc``."""
+    f: dict[str, Any] = {}
     for kind, rep in doc.get("robustness", {}).items():
         key = kind.replace("-", "_")
         f[f"robustness_{key}_failures"] = rep["failures"]
         f[f"robustness_{key}_samples"] = rep["samples"] + 8
         f[f"robustness_{key}_worst_iae"] = rep["worst_iae"]
         f[f"robustness_{key}_max_overshoot"] = rep["max_overshoot_pct"]
+    if doc.get("line"):
+        f["line"] = _line_findings(doc["line"])
+    if doc.get("competitors"):
+        f["competitors"] = _competitor_findings(doc["competitors"])
     return f

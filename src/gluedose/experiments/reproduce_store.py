@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import ast
 import datetime
+import functools
 import hashlib
 import json
 import os
 import platform
 import subprocess
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ SECTIONS_FILE = "sections.json"
 FORMAT = 1
 
 
+@functools.cache
 def _module_file(name: str) -> Path | None:
     """The source of gluedose module ``name`` (None: not a module of the package)."""
     parts = name.split(".")
@@ -52,12 +54,21 @@ def _module_file(name: str) -> Path | None:
     return None
 
 
-def _imports(name: str, path: Path) -> set[str]:
-    """The gluedose modules ``name`` (at ``path``) imports anywhere in its body."""
+def _statements(nodes: Iterable[ast.AST]) -> Iterator[ast.AST]:
+    """Every statement, also those nested in functions, classes and blocks."""
+    for node in nodes:
+        yield node
+        for name in ("body", "orelse", "finalbody", "handlers", "cases"):
+            yield from _statements(getattr(node, name, None) or ())
+
+
+@functools.cache
+def _imported_names(path: Path, _mtime_ns: int, package: str) -> frozenset[str]:
+    """Module names the file imports anywhere; a file that imports ``pkgutil`` loads its
+    package's modules dynamically, so it imports all of them."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
-    for node in ast.walk(tree):
+    for node in _statements(tree.body):
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -67,10 +78,16 @@ def _imports(name: str, path: Path) -> set[str]:
                 base = ".".join([*parts, base] if base else parts)
             found.add(base)
             found.update(f"{base}.{a.name}" for a in node.names)
-        elif isinstance(node, ast.Name) and node.id == "pkgutil":
-            found.update(_package_modules(package))
+    if "pkgutil" in found:
+        found.update(_package_modules(package))
+    return frozenset(found)
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    """The gluedose modules ``name`` (at ``path``) imports anywhere in its body."""
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out = set()
-    for mod in found:
+    for mod in _imported_names(path, path.stat().st_mtime_ns, package):
         parts = mod.split(".")
         for i in range(1, len(parts) + 1):
             prefix = ".".join(parts[:i])
@@ -143,21 +160,53 @@ def fingerprint(section_modules: Iterable[str]) -> Fingerprint:
     return Fingerprint(source_files(section_modules, ["gluedose.experiments.reproduce_sections"]))
 
 
-def git_commit() -> str | None:
-    """Short commit of the checkout the package runs from (``+changes`` if the tree is dirty)."""
+def _git(*args: str) -> str | None:
     try:
-        head = subprocess.run(["git", "rev-parse", "--short=10", "HEAD"], cwd=PACKAGE_ROOT,
-                              capture_output=True, text=True, timeout=10, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
-                                str(PACKAGE_ROOT)], cwd=PACKAGE_ROOT, capture_output=True,
-                               text=True, timeout=10, check=True)
+        done = subprocess.run(["git", *args], cwd=PACKAGE_ROOT, capture_output=True, text=True,
+                              timeout=10, check=True)
     except (OSError, subprocess.SubprocessError):
         return None
-    return head.stdout.strip() + ("+changes" if dirty.stdout.strip() else "")
+    return done.stdout
 
 
-def provenance(fp: Fingerprint, fast: bool, seconds: float) -> dict[str, Any]:
-    """What a freshly computed result records about its making."""
+def git_commit(files: Iterable[str]) -> str | None:
+    """Short commit of the checkout the package runs from, ``+changes`` when one of ``files``
+    (paths in the package) differs from it; None outside a git checkout."""
+    head = _git("rev-parse", "--short=10", "HEAD")
+    if head is None:
+        return None
+    dirty = _git("status", "--porcelain", "--", *(str(PACKAGE_ROOT / f) for f in files))
+    return head.strip() + ("+changes" if dirty is None or dirty.strip() else "")
+
+
+def _files_at(commit: str, files: Mapping[str, str]) -> bool:
+    """Whether every file of ``files`` has that hash at ``commit`` (one ``git cat-file``)."""
+    prefix = _git("rev-parse", "--show-prefix")
+    if prefix is None:
+        return False
+    names = list(files)
+    query = "".join(f"{commit}:{prefix.strip()}{rel}\n" for rel in names).encode()
+    try:
+        done = subprocess.run(["git", "cat-file", "--batch"], cwd=PACKAGE_ROOT, input=query,
+                              capture_output=True, timeout=60, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    out, pos = done.stdout, 0
+    for rel in names:
+        end = out.index(b"\n", pos)
+        header = out[pos:end].split()
+        if len(header) != 3 or header[1] != b"blob":
+            return False
+        size = int(header[2])
+        if _digest(out[end + 1:end + 1 + size]) != files[rel]:
+            return False
+        pos = end + 1 + size + 1
+    return True
+
+
+def provenance(fp: Fingerprint, fast: bool, seconds: float, commit: str | None) -> dict[str, Any]:
+    """What a freshly computed result records about its making (``commit``: its
+    :func:`git_commit` when it started)."""
     import numpy
 
     return {
@@ -165,7 +214,7 @@ def provenance(fp: Fingerprint, fast: bool, seconds: float) -> dict[str, Any]:
         "files": fp.files,
         "fast": fast,
         "computed_at": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-        "commit": git_commit(),
+        "commit": commit,
         "seconds": round(seconds, 1),
         "python": platform.python_version(),
         "numpy": numpy.__version__,
@@ -266,6 +315,31 @@ def store_from(out_dir: Path, stored: Path = STORED_PATH) -> list[str]:
             raise ConfigError(f"{src}: section {key!r} was computed by other code than this "
                               f"checkout's (changed: {', '.join(changed[:5])}); run "
                               "reproduce --full again")
+        commit = entry["meta"].get("commit") or ""
+        base = commit.removesuffix("+changes")
+        if commit != base and _files_at(base, entry["meta"]["files"]):
+            entry["meta"]["commit"] = base  # the changes were not in the files it depends on
     stored.parent.mkdir(parents=True, exist_ok=True)
     write_sections(stored, {k: sections[k] for k in SECTIONS})
     return list(SECTIONS)
+
+
+REFRESH = "gluedose reproduce --full"
+"""The command that recomputes the long sections."""
+
+
+def describe_when(p: Mapping[str, Any]) -> str:
+    """``<date> at commit <commit>`` of a section's provenance."""
+    return f"{p.get('computed_at') or 'unknown date'} at commit {p.get('commit') or 'unknown'}"
+
+
+def source_text(p: Mapping[str, Any]) -> str:
+    """One plain sentence on where a section's numbers come from (``doc["provenance"][key]``)."""
+    if p["source"] == "computed":
+        return f"computed in this run ({p.get('seconds') or 0:.0f} s)"
+    what = "stored result" if p["source"] == "stored" else "cached result"
+    if p["current"]:
+        return f"{what} of {describe_when(p)}; the code it depends on is unchanged since"
+    n = len(p["changed_files"])
+    return (f"STALE {what} of {describe_when(p)}: {n} source file{'s' if n != 1 else ''} it "
+            f"depends on changed since; run {REFRESH}")

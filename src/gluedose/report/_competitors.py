@@ -11,6 +11,7 @@ from matplotlib.figure import Figure
 
 import gluedose.report._plots  # noqa: F401 - selects the Agg backend before pyplot
 from gluedose.report._html import esc, num
+from gluedose.report._provenance import badge
 
 if TYPE_CHECKING:
     from gluedose.experiments.tune import TuneResult
@@ -104,7 +105,7 @@ def _verdict_line(doc: Mapping[str, Any], name: str) -> str:
 def competitors_section(doc: Mapping[str, Any]) -> list[str]:
     """The report section "against the strongest competitors" (every number from ``doc``)."""
     c = doc["competitors"]
-    body = ["<h2>Against the strongest competitors</h2>"]
+    body = [f"<h2>Against the strongest competitors{badge(doc, 'competitors')}</h2>"]
     body.append(
         "<p>What a good control engineer would choose instead of SIMC rules: "
         "<code>pid-2dof</code>, a PID with setpoint weights and a setpoint filter whose "

@@ -28,6 +28,9 @@ figure { margin: 1.2em 0; } figure img { max-width: 100%; border: 1px solid #ddd
 .verdict-holds { color: #174; font-weight: bold; }
 .verdict-fails { color: #a12; font-weight: bold; }
 .num { font-variant-numeric: tabular-nums; }
+.source { color: #555; font-size: 0.85em; }
+.stale { color: #a12; font-weight: bold; }
+p.stale { background: #fbf0f0; border-left: 4px solid #a12; padding: 0.4em 0.8em; }
 """
 
 

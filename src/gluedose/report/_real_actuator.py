@@ -9,6 +9,7 @@ import matplotlib
 from matplotlib.figure import Figure
 
 from gluedose.report._html import esc, figure, num, png_bytes
+from gluedose.report._provenance import badge
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # after the backend, as in _plots
@@ -59,7 +60,7 @@ def real_actuator_section(doc: Mapping[str, Any], figures: Mapping[str, bytes]) 
     if KEY not in doc:
         return ""
     sec = doc[KEY]
-    out = ["<h3>A real pump: flowmeter noise and a VFD ramp limit</h3>"]
+    out = [f"<h3>A real pump: flowmeter noise and a VFD ramp limit{badge(doc, KEY)}</h3>"]
     out.append(
         f"<p>{esc(sec['scenario'])} with the flowmeter noise σ and the pump's rate limit R "
         "changed (a VFD ramps 0-50 Hz in 5-10 s: 5-10 units/s). Targets: IAE of "

@@ -6,7 +6,9 @@ from collections.abc import Mapping
 from typing import Any
 
 from gluedose.report._competitors import competitors_section
+from gluedose.report._findings import box_text, findings_section
 from gluedose.report._html import esc, figure, num, page, table
+from gluedose.report._provenance import badge, banner, provenance_table
 from gluedose.report._real_actuator import real_actuator_section
 
 METRIC_COLUMNS = (
@@ -36,80 +38,28 @@ def _ours(text: str) -> str:
     return f'<p class="ours"><b>Our run:</b> {text}</p>'
 
 
-def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
-    """The whole self-contained page."""
-    f = "findings"
-    pc = "paper_scale.paper-compound"
+def _intro(doc: Mapping[str, Any]) -> list[str]:
+    """The opening paragraph: what was regenerated and where the numbers come from."""
     body: list[str] = []
     body.append(
         "<p>Regenerated from the gluedose code: the simulation study of section 4 of Wang et al., "
         "<i>Algorithms</i> 12 (2019) 259, on the paper's own delay-free third-order model "
         "(scenario <code>paper-scale</code>), then the same controllers on the real plant "
-        "(the exact 3.73 s dead time of Eq. (4), pump limits, flowmeter noise) against SIMC PI/PID "
-        "and a Smith predictor. Every number on this page is read from "
-        "<code>metrics.json</code> beside it."
-        + (" <b>Fast mode</b>: plant-scale runs shortened to 160 s." if doc.get("fast") else "")
+        f"(the exact {num(doc, 'paper_scale_true_plant_dead_time', '.3g', 's')} dead time of "
+        "Eq. (4), pump limits, flowmeter noise) against SIMC PI/PID and a Smith predictor. "
+        "Every result on this page is read from <code>metrics.json</code> beside it; the "
+        "long sections (robustness, the line, the competitors, the real pump) are computed "
+        "once and reused, each marked with where it comes from."
+        + (" <b>Fast mode</b>: plant-scale runs shortened to 160 s, every section computed "
+           "on a reduced grid." if doc.get("fast") else "")
         + "</p>"
     )
+    return body
 
-    ps_verdict = doc[f]["paper_verdict"]
-    true_div = doc[f]["true_plant_diverged_at"]
-    body.append("<h2>Findings</h2><ul>")
-    body.append(
-        f"<li>On its own delay-free model the paper's controller is {esc(ps_verdict)} and tracks "
-        f"the TD output to {num(doc, f'{f}.paper_tracking_error', '.3g')} after the first second, "
-        f"but it needs a peak pump command of |u| = {num(doc, f'{f}.paper_peak_u', '.3g')}, "
-        f"{num(doc, f'{f}.paper_peak_u_over_pump_span', '.3g')} times the pump's whole "
-        f"{num(doc, f'{f}.pump_span_hz', '.0f', 'Hz')} span.</li>"
-    )
-    body.append(
-        f"<li>With the true 3.73 s dead time instead of its first-order approximation, the same "
-        f"controller's verdict is <b>{num(doc, f'{f}.true_plant_verdict', '')}</b>"
-        + (f" at t = {num(doc, f'{f}.true_plant_diverged_at', '.3g', 's')}" if true_div else "")
-        + ".</li>"
-    )
-    body.append(
-        f"<li>The neural network is inert with the paper's numbers: max |f̂| = "
-        f"{num(doc, f'{f}.nn1_max_abs_fhat', '.2g')}, explaining "
-        f"{num(doc, f'{f}.nn1_explained_pct', '.2f', '%')} of the true total disturbance's "
-        f"variance; with our normalised adaptive law (NN4) it explains "
-        f"{num(doc, f'{f}.nn4_explained_pct', '.1f', '%')}.</li>"
-    )
-    body.append(
-        f"<li>The paper's gains need a forward-Euler step below ≈ 1.4 ms: at 2 ms the loop is "
-        f"<b>{num(doc, f'{f}.euler_2ms_verdict', '')}</b>. The printed signs of Eq. (33) "
-        f"diverge at t = {num(doc, f'{f}.paper_signs_diverged_at', '.3g', 's')}.</li>"
-    )
-    body.append(
-        f"<li>On the plant-scale benchmark (pump limits) the paper's controller's verdict is "
-        f"<b>{num(doc, f'{f}.plant_scale_paper_compound_verdict', '')}</b>, with IAE "
-        f"{num(doc, f'{f}.plant_scale_paper_compound_iae', '.1f')} and the pump on a limit "
-        f"{num(doc, f'{f}.plant_scale_paper_compound_saturation', '.1%')} of the time; the best "
-        f"baseline is {num(doc, f'{f}.plant_scale_best_baseline', '')} with IAE "
-        f"{num(doc, f'{f}.plant_scale_best_baseline_iae', '.1f')} (traditional ADRC "
-        f"{num(doc, f'{f}.plant_scale_adrc_iae', '.1f')}; dead-time lower bound "
-        f"{num(doc, f'{f}.plant_scale_lower_bound', '.1f')}).</li>"
-    )
-    if "plant_scale_improved_iae" in doc[f]:
-        body.append(
-            f"<li>Our <code>improved</code> controller (the paper's structure made delay-aware) "
-            f"reaches IAE {num(doc, f'{f}.plant_scale_improved_iae', '.1f')} on plant-scale, "
-            f"{num(doc, f'{f}.plant_scale_improved_ratio', '.3f')} × the best baseline, with "
-            f"{num(doc, f'{f}.plant_scale_improved_overshoot', '.2f', '%')} servo overshoot; on "
-            f"plant-scale-noise {num(doc, f'{f}.plant_scale_noise_improved_ratio', '.3f')} × the "
-            f"best baseline.</li>"
-        )
-    for kind in doc.get("robustness", {}):
-        key = kind.replace("-", "_")
-        body.append(
-            f"<li>Robustness of <code>{esc(kind)}</code> (dead time ±30 %, gain ±20 %, time "
-            f"constants ±20 %): {num(doc, f'{f}.robustness_{key}_failures', 'd')} of "
-            f"{num(doc, f'{f}.robustness_{key}_samples', 'd')} plants fail the pass criteria; "
-            f"worst IAE {num(doc, f'{f}.robustness_{key}_worst_iae', '.1f')}, worst servo "
-            f"overshoot {num(doc, f'{f}.robustness_{key}_max_overshoot', '.2f', '%')}.</li>"
-        )
-    body.append("</ul>")
 
+def _paper_td_smc(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> list[str]:
+    """Figs. 4 and 7: the tracking differentiators and the SMC parameter sets."""
+    body: list[str] = []
     body.append("<h2>The paper's figures, regenerated (paper-scale, Eq. (5) model)</h2>")
     body.append("<h3>Fig. 4 — tracking differentiators</h3>")
     body.append(_claim("TD gives a smoother curve for the square wave with noise interference, "
@@ -149,7 +99,13 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
         f"; Con5 (kg = 600) ends <b>{num(doc, 'fig7.Con5.verdict', '')}</b> at the 1 ms step "
         "(kg·h is then too large for the discrete loop)."
     ))
+    return body
 
+
+def _paper_tracking(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> list[str]:
+    """Figs. 8-12: tracking, the NNSO estimate, the surface, the strong disturbance."""
+    pc = "paper_scale.paper-compound"
+    body: list[str] = []
     body.append("<h3>Fig. 8 — tracking: paper-compound vs traditional ADRC vs SMC</h3>")
     body.append(_claim("the proposed method tracks the desired signal quickly and accurately, "
                        "better than SMC and traditional ADRC."))
@@ -211,16 +167,23 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
         f"f, ours (NN4) {num(doc, 'fig12.NN4.explained_pct', '.1f', '%')}: the NNSO claim "
         + _holds(False) + " with the paper's parameters."
     ))
+    return body
 
+
+def _counterparts(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> list[str]:
+    """The same controllers on the true dead-time plant and on the plant-scale benchmarks."""
+    body: list[str] = []
     body.append("<h2>The honest counterparts</h2>")
     body.append("<h3>The same controllers with the true dead time, paper scale</h3>")
+    dead = num(doc, "paper_scale_true_plant_dead_time", ".3g", "s")
     body.append(figure(figures["true_plant"], "paper-scale with plant.model = transfer-function "
-                       "(exact e^(−3.73 s))."))
+                       f"(exact dead time {dead})."))
     body.append(table(doc, "paper_scale_true_plant", list(doc["paper_scale_true_plant"]),
                       (("verdict", "verdict", ""), ("diverged_at", "diverged at [s]", ".3g"),
                        ("peak_abs_u", "peak |u| before", ".3g"))))
-    body.append("<p>The designed loop's delay margin is ≈ 10 ms against a 3.73 s delay; nothing "
-                "in the paper's structure accounts for the dead time it approximated away.</p>")
+    body.append(f"<p>The designed loop's delay margin is ≈ 10 ms against a {dead} delay; "
+                "nothing in the paper's structure accounts for the dead time it approximated "
+                "away.</p>")
     for key, title in (("plant_scale", "plant-scale: pump limits, no flowmeter noise"),
                        ("plant_scale_noise", "plant-scale-noise: pump limits and flowmeter "
                                              "noise 0.01")):
@@ -230,13 +193,20 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
     body.append("<h3>The pump command each controller needs</h3>")
     body.append(figure(figures["pump_command"], "Peak computed |u| (log scale) against the "
                        "pump's 0-50 Hz span; on plant-scale the actuator clips it."))
+    return body
+
+
+def _robustness(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> list[str]:
+    """The Monte Carlo of the plant around the model."""
+    body: list[str] = []
     if doc.get("robustness"):
-        body.append("<h3>Robustness: the true plant around the controller's model</h3>")
-        body.append("<p>Plant-scale with the dead time ×[0.7, 1.3], the gain ×[0.8, 1.2] and "
-                    "each time constant ×[0.8, 1.2] (uniform, seeded) plus the 8 corners; the "
-                    "controller keeps the nominal model. Pass: verdict stable, every level "
-                    "ends within 2.5 % of its step (clean servo run), servo overshoot ≤ 10 %."
-                    "</p>")
+        body.append("<h3>Robustness: the true plant around the controller's model"
+                    f"{badge(doc, 'robustness')}</h3>")
+        first = next(iter(doc["robustness"].values()))
+        body.append(f"<p>Plant-scale with {box_text(first['varies'])} (uniform, seeded) plus "
+                    "the 8 corners; the controller keeps the nominal model. Pass: verdict "
+                    "stable, every level ends within 2.5 % of its step (clean servo run), servo "
+                    "overshoot ≤ 10 %.</p>")
         rob_cols = (("samples", "random samples", "d"), ("failures", "failing samples", "d"),
                     ("worst_iae", "worst IAE", ".1f"),
                     ("iae_at_tau_plus30_gain_plus20", "IAE at τ+30 %, gain+20 %", ".1f"),
@@ -244,13 +214,20 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
         body.append(table(doc, "robustness", list(doc["robustness"]), rob_cols))
         for kind in doc["robustness"]:
             body.append(figure(figures[f"robustness_{kind}"], f"Robustness of {esc(kind)}."))
+    return body
+
+
+def _line(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> list[str]:
+    """The line's dosing shift per controller kind."""
+    body: list[str] = []
     if doc.get("line"):
         line = doc["line"]
         layers = list(line["floor"])
-        body.append("<h3>On the line: the dosing shift, not the square wave</h3>")
+        body.append("<h3>On the line: the dosing shift, not the square wave"
+                    f"{badge(doc, 'line')}</h3>")
         body.append(
             "<p>The built-in one-hour shift (<code>gluedose line --controllers ...</code>): two "
-            "layers, belt weighers 20–24 s before the blender, feed and recipe changes, batch "
+            "layers, belt weighers upstream of the blender, feed and recipe changes, batch "
             "refills. Scored is the resin that reaches the wrong particles "
             "(<code>resin_ratio_mad_pct</code>, blender outlet) and the shift's resin error; "
             "the <i>floor</i> is a perfect loop delivering exactly what the weigher's own "
@@ -272,6 +249,12 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
                                     for ly in layers)))
         body.append(figure(figures["line_comparison"], "MAD per kind and layer; dashed: the "
                            "perfect loop; triangles: worst over the pump variations."))
+    return body
+
+
+def _closing(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> list[str]:
+    """The real pump, how to read the comparison, our readings of the paper, the competitors."""
+    body: list[str] = []
     body.append(real_actuator_section(doc, figures))
     body.append(
         "<h3>Reading the comparison fairly</h3><p>The baselines are as plants tune them: SIMC "
@@ -296,4 +279,13 @@ def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
     )
     if doc.get("competitors"):
         body.extend(competitors_section(doc))
+    return body
+
+
+def build_report(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> str:
+    """The whole self-contained page."""
+    body = [*_intro(doc), banner(doc), findings_section(doc), provenance_table(doc),
+            *_paper_td_smc(doc, figures), *_paper_tracking(doc, figures),
+            *_counterparts(doc, figures), *_robustness(doc, figures), *_line(doc, figures),
+            *_closing(doc, figures)]
     return page("gluedose: the paper's improved ADRC, reproduced and evaluated", body)
