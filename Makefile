@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint bench bench-busy soak pg-server clean chromium
+.PHONY: install demo stored test lint bench bench-busy soak pg-server clean chromium
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,6 +16,12 @@ install: $(STAMP)
 
 demo: $(STAMP)
 	$(VENV)/bin/gluedose reproduce --out gluedose-report
+
+# The long sections of the report computed anew (about 6 min on 2 cores) and stored in the
+# package (src/gluedose/experiments/stored/reproduce.json) with their date, commit and code hash.
+stored: $(STAMP)
+	$(VENV)/bin/gluedose reproduce --full --out gluedose-report-full
+	$(VENV)/bin/gluedose reproduce --store-from gluedose-report-full
 
 # The HMI's browser tests drive Debian's chromium (Playwright's own browser download cannot work
 # here); installed once with apt-get, skipped when a chromium is already on the PATH.
@@ -58,4 +64,4 @@ soak: $(STAMP) pg-server
 	$(PY) benchmarks/historian_outage.py --out gluedose-soak
 
 clean:
-	rm -rf $(VENV) gluedose-report .pytest_cache
+	rm -rf $(VENV) gluedose-report gluedose-report-full .pytest_cache

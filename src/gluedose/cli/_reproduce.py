@@ -6,7 +6,7 @@ import argparse
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -70,10 +70,12 @@ class StageProgress:
     finished stages compared with their estimates on this machine.
     """
 
-    def __init__(self, stream: TextIO = sys.stderr, heartbeat: float = 30.0) -> None:
+    def __init__(self, stream: TextIO = sys.stderr, heartbeat: float = 30.0,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         self.stream = stream
         self.heartbeat = heartbeat
-        self.t0 = time.perf_counter()
+        self.clock = clock
+        self.t0 = clock()
         self.last = self.t0
         self.titles: dict[str, str] = {}
         self.estimate: dict[str, float] = {}
@@ -92,20 +94,21 @@ class StageProgress:
         self.core.append(FIGURES)
 
     def _pace(self) -> float:
-        done = [k for k in self.finished if self.estimate.get(k, 0) >= 0.5]
+        done = [k for k in self.finished if self.estimate.get(k, 0) >= 2.0]
         est = sum(self.estimate[k] for k in done)
         took = sum(self.finished[k] - self.started.get(k, self.finished[k]) for k in done)
         return min(4.0, max(0.5, took / est)) if est > 0 else 1.0
 
     def left(self) -> float:
         """Estimated seconds until the report is written."""
-        now = time.perf_counter()
+        now = self.clock()
         pace = self._pace()
 
         def rest(key: str) -> float:
             if key in self.finished:
                 return 0.0
-            return max(0.0, pace * self.estimate[key] - (now - self.started.get(key, now)))
+            ran = now - self.started.get(key, now)
+            return max(pace * self.estimate[key] - ran, 0.1 * ran)  # overran: a little more
 
         sequential = sum(rest(k) for k in self.core)
         parallel = [k for k in self.estimate if k not in self.core]
@@ -118,13 +121,13 @@ class StageProgress:
         return max(sequential, max(free) + rest(FIGURES))
 
     def _say(self, text: str) -> None:
-        self.last = time.perf_counter()
+        self.last = self.clock()
         print(f"reproduce {_clock(self.last - self.t0)} elapsed, ~{_clock(self.left())} left"
               f" | {text}", file=self.stream, flush=True)
 
     def start(self, key: str) -> None:
         """Stage ``key`` starts."""
-        self.started[key] = time.perf_counter()
+        self.started[key] = self.clock()
         self._say(f"{self.titles.get(key, key)} (est. {_clock(self.estimate.get(key, 0))})")
 
     def note(self, key: str, text: str) -> None:
@@ -133,14 +136,14 @@ class StageProgress:
 
     def done(self, key: str) -> None:
         """Stage ``key`` has finished."""
-        now = time.perf_counter()
+        now = self.clock()
         self.finished[key] = now
         took = now - self.started.get(key, now)
         self._say(f"  done in {took:.1f} s: {self.titles.get(key, key)}")
 
     def tick(self) -> None:
         """A heartbeat line when nothing was said for a while."""
-        if time.perf_counter() - self.last >= self.heartbeat:
+        if self.clock() - self.last >= self.heartbeat:
             running = [k for k in self.started if k not in self.finished]
             self._say("running: " + ", ".join(running))
 
@@ -170,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
     write_sections(out / SECTIONS_FILE, res.sections)
     stale = [k for k, p in res.doc["provenance"].items() if not p["current"]]
     print(f"wrote {out / 'report.html'} and {len(figures)} figures in "
-          f"{time.perf_counter() - progress.t0:.0f} s"
+          f"{progress.clock() - progress.t0:.0f} s"
           + (f"; STALE stored sections (code changed since): {', '.join(stale)} — run "
              "gluedose reproduce --full" if stale else ""))
     return 0

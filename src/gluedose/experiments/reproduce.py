@@ -397,8 +397,8 @@ def run_reproduce(
     """
     out = progress or _Quiet()
     mode = "fast" if fast else "full" if full else "default"
-    stored = load_stored(stored_path or STORED_PATH) if mode == "default" else {}
     estimates = load_stored(stored_path or STORED_PATH) if mode != "fast" else {}
+    stored = estimates if mode == "default" else {}
     entries: dict[str, dict[str, Any]] = {}
     sources: dict[str, str] = {}
     for key in SECTIONS:

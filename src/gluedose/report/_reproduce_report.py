@@ -241,9 +241,9 @@ def _line(doc: Mapping[str, Any], figures: Mapping[str, Any]) -> list[str]:
         body.append(table(doc, "line", ["floor"], tuple(
             (f"{ly}.resin_ratio_mad_pct", f"floor MAD % {ly}", ".3f") for ly in layers)))
         if line.get("pump_variations"):
-            body.append(f"<p>The pumps varied ({line['pump_variation_samples']} random plants "
-                        "+ 8 corners: dead time ±30 %, gain ±20 %, lags ±20 %; the controllers "
-                        "keep the nominal model):</p>")
+            n = num(doc, "line.pump_variation_samples", "d")
+            body.append(f"<p>The pumps varied ({n} random plants + 8 corners: dead time ±30 %, "
+                        "gain ±20 %, lags ±20 %; the controllers keep the nominal model):</p>")
             body.append(table(doc, "line.pump_variations", list(line["pump_variations"]),
                               tuple((f"{ly}.worst_mad_pct", f"worst MAD % {ly}", ".3f")
                                     for ly in layers)))
