@@ -17,7 +17,7 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/gluedose reproduce --out gluedose-report
 
-# The long sections of the report computed anew (about 6 min on 2 cores) and stored in the
+# The long sections of the report computed anew (`gluedose reproduce --full`) and stored in the
 # package (src/gluedose/experiments/stored/reproduce.json) with their date, commit and code hash.
 stored: $(STAMP)
 	$(VENV)/bin/gluedose reproduce --full --out gluedose-report-full

@@ -44,7 +44,8 @@ def add_parser(sub: Any) -> None:
     mode.add_argument("--fast", action="store_true",
                       help="shorter runs, every section computed (tests)")
     mode.add_argument("--full", action="store_true",
-                      help="compute the long sections too (about 6 min on 2 cores)")
+                      help="compute the long sections too, in --jobs processes (minutes: the "
+                      "competitors alone take about 5 min on a quiet 2-core machine)")
     mode.add_argument("--store-from", metavar="DIR", type=Path,
                       help="copy DIR/sections.json of a --full run of this code into the "
                       "package's stored result, then exit")

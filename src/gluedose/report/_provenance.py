@@ -74,5 +74,6 @@ def provenance_table(doc: Mapping[str, Any]) -> str:
         "A result is current while the code hash of the sources its study imports (and the "
         "scenario files) is the one it was computed with.</p>"
         "<table><tr><th>section</th><th>source</th><th>computed</th><th>commit</th>"
-        "<th>took [s]</th><th>code hash then</th><th>code hash now</th><th>status</th></tr>"
+        "<th>took [s] where computed</th><th>code hash then</th><th>code hash now</th>"
+        "<th>status</th></tr>"
         f"{''.join(rows)}</table>")
