@@ -77,7 +77,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from gluedose._validation import nonnegative_param, positive_param
-from gluedose.controllers import DesignContext, build_spec
+from gluedose.controllers import DesignContext, make_controller
 from gluedose.errors import ConfigError
 from gluedose.line._dosing import U_MAX, U_MIN, BeltChange, BeltConfig, PumpCurve
 from gluedose.line._recipe import (
@@ -282,8 +282,8 @@ class LineScenario:
             for where, recipe in recipes:
                 self._check_recipe(where, recipe, ly)
         ctx = self.design_context()
-        try:
-            build_spec(self.controller_kind, self.controller.params, ctx)
+        try:  # any kind the scalar engine runs (a kind without a compiled kernel too)
+            make_controller(self.controller_kind, self.controller.params, ctx)
         except ConfigError as e:
             msg = str(e)
             raise ConfigError(
@@ -340,8 +340,13 @@ class LineScenario:
         raise ConfigError(f"no layer {name!r} in this scenario")
 
     def with_controller(self, kind: str, params: Mapping[str, Any] | None = None) -> LineScenario:
-        """A copy driven by controller ``kind`` (validated)."""
-        return replace(self, controller=ControllerConfig(kind=kind, params=dict(params or {})))
+        """A copy driven by controller ``kind`` (validated), designed from the same model.
+
+        The scenario's ``[controller.model]`` (the design model, when the pump's true plant
+        differs from it) is kept: only the kind and its parameters change.
+        """
+        return replace(self, controller=ControllerConfig(kind=kind, params=dict(params or {}),
+                                                         model=self.controller.model))
 
     def ratio_changes(self, layer: str) -> list[tuple[float, float]]:
         """``(time, resin_ratio_pct)`` of ``layer``, starting with ``(−inf, initial)``."""
