@@ -96,6 +96,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 from gluedose.blocks._alarms import AlarmChange, AlarmConfig, AlarmSet, AlarmView
 from gluedose.blocks._loop_types import (
@@ -357,7 +358,7 @@ class LoopBlock:
         return False
 
     def _sample(self, pv: float | None, sp: float, stuck: bool, reading: Reading, late: bool,
-                events: list[Event]) -> tuple[StepOutput, float]:
+                events: list[Event], preview: Any = None) -> tuple[StepOutput, float]:
         """The one LoopStep call of this period; returns it and the output the mode asks for."""
         cfg, step = self.config, self.loop_step
         if self.mode == "auto":
@@ -367,7 +368,7 @@ class LoopBlock:
             if stuck and reading.readback is not None:  # the controller tracks the pump
                 out = step.auto_readback(pv, sp, reading.readback)  # type: ignore[arg-type]
             else:
-                out = step.auto(pv, sp)  # type: ignore[arg-type]  # auto: pv is good
+                out = step.auto(pv, sp, preview)  # type: ignore[arg-type]  # auto: pv is good
             if not out.ok:
                 self.bad_outputs += 1
             return out, out.u
@@ -381,7 +382,7 @@ class LoopBlock:
 
     def step(self, reading: Reading, setpoint: float,
              commands: Commands | Sequence[Commands] = NO_COMMANDS, *,
-             overrun: bool = False) -> LoopOutput:
+             overrun: bool = False, preview: Any = None) -> LoopOutput:
         """Run one period.
 
         Parameters
@@ -394,6 +395,9 @@ class LoopBlock:
             Operator commands of this period (applied in order).
         overrun : bool
             The cycle started later than its deadline + one period.
+        preview : array, optional
+            The setpoints of the coming periods, for a controller that takes them (handed to
+            it in an automatic sample; the dosing line's belt → blender preview).
 
         Returns
         -------
@@ -409,7 +413,7 @@ class LoopBlock:
         pv, status = self._validate(reading, status)
         stuck, status = self._readback(reading, status)
         late = self._transitions(pv is None, status, events)
-        out, cv = self._sample(pv, sp, stuck, reading, late, events)
+        out, cv = self._sample(pv, sp, stuck, reading, late, events, preview)
         self._advance_staged(pv, sp, out.ua, events)
         if pv is not None:
             self._pv_good, self._k_good = pv, self._k

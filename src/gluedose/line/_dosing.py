@@ -284,14 +284,64 @@ class BeltSignals:
         return self._forecast(self.position_meas[k], self.speed_meas[k], leads)
 
     def _forecast(self, position: Any, speed: Any, lead: Any) -> np.ndarray:
-        # p = s_meas + v_meas·lead − L, cut to the latest weighed coordinate (causal); the load
-        # weighed at p, arriving at the current speed, as dry mass.
-        cfg = self.config
-        p = position + speed * lead
-        p = np.minimum(p - cfg.transport_distance, position)
-        w = np.interp(p, self.position_meas, self.load_meas)
-        out: np.ndarray = w * speed / (1.0 + cfg.moisture_pct / 100.0)
-        return out
+        return forecast_dry(self.config, self.position_meas, self.load_meas, position, speed,
+                            lead)
+
+
+def forecast_dry(cfg: BeltConfig, weighed_at: np.ndarray, weighed: np.ndarray, position: Any,
+                 speed: Any, lead: Any) -> np.ndarray:
+    """Dry flow [kg/s] expected at the blender ``lead`` seconds ahead: the one formula.
+
+    ``weighed_at``/``weighed``: encoder coordinates [m] and the loads weighed there [kg/m] (up
+    to now); ``position``, ``speed``: the encoder now. p = s + v·lead − L, cut to the latest
+    weighed coordinate (causal); the load weighed at p, arriving at the current speed, as dry
+    mass.
+    """
+    p = position + speed * lead
+    p = np.minimum(p - cfg.transport_distance, position)
+    w = np.interp(p, weighed_at, weighed)
+    out: np.ndarray = w * speed / (1.0 + cfg.moisture_pct / 100.0)
+    return out
+
+
+class WeigherRecord:
+    """What a control program keeps of one belt weigher: the load weighed along the encoder.
+
+    Fed one reading per sample (:meth:`add`); :meth:`forecast` is
+    :meth:`BeltSignals.forecast`'s prediction from the readings so far (the same formula,
+    :func:`forecast_dry`).
+
+    Parameters
+    ----------
+    cfg : BeltConfig
+        The belt (transport distance, moisture).
+    capacity : int
+        Readings it will hold, > 0.
+    """
+
+    def __init__(self, cfg: BeltConfig, capacity: int) -> None:
+        self.cfg = cfg
+        self._at = np.empty(max(int(capacity), 1))
+        self._load = np.empty(self._at.size)
+        self.n = 0
+        self.position = 0.0
+        self.speed = 0.0
+
+    def add(self, position: float, load: float, speed: float) -> None:
+        """The encoder position [m], the load cell [kg/m] and the encoder speed [m/s] now."""
+        if self.n == self._at.size:
+            raise ConfigError(f"the weigher record holds {self.n} readings; the run is longer")
+        self._at[self.n] = position
+        self._load[self.n] = load
+        self.n += 1
+        self.position, self.speed = position, speed
+
+    def forecast(self, lead: Any) -> Any:
+        """Dry flow [kg/s] arriving at the blender ``lead`` [s] (a number or an array) ahead."""
+        if self.n == 0:
+            return np.zeros_like(np.asarray(lead, dtype=float))
+        return forecast_dry(self.cfg, self._at[: self.n], self._load[: self.n], self.position,
+                            self.speed, lead)
 
 
 def _ou(rng: np.random.Generator, n: int, dt: float, std: float, tau: float) -> np.ndarray:

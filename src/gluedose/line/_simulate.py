@@ -14,13 +14,16 @@ One flow-loop sample k (per layer)::
     Q_sp  = m̂_dry(t_k + T_lead) · R(t_k + T_lead)/100 / s_case     setpoint with preview [kg/s]
     Q     = Q_pump(15 + y_k), limited to what the case holds         delivered glue [kg/s]
     Q_m   = Q + n_k                                                  flowmeter [kg/s]
-    u_k, u_a = LoopStep.auto((Q_m − Q_op)/scale, (Q_sp − Q_op)/scale)  loop units, u_a in [−15, 35]
+    u_k, u_a = LoopBlock.step((Q_m − Q_op)/scale, (Q_sp − Q_op)/scale)  loop units, u_a in [−15, 35]
     y_{k+1} = plant(u_a)                                             Eq. (4), exact dead time
 
 m̂_dry is the weigher's prediction of the dry flow reaching the blender (see
 :mod:`gluedose.line._dosing`), s_case the resin solids fraction of the glue in the case (the
 station books what each batch put in; the case is well mixed) and R the recipe resin ratio in
-force at the blender. The sample step is the one of every engine
+force at the blender. The program (:mod:`gluedose.line._program`) runs against the plant
+(:mod:`gluedose.line._plant`) exactly as ``gluedose run`` runs it against the line's twin: each
+layer's loop is the runtime's :class:`~gluedose.blocks.LoopBlock` (modes, PV validation, fault
+reactions), around the sample step of every engine
 (:class:`~gluedose.simulation.LoopStep`): should a controller return NaN/Inf or a diverged value,
 the pump is held at the last good command, the event is logged and counted
 (``controller_nonfinite_samples``): the shift is still scored, it does not stop with an error.
@@ -42,7 +45,7 @@ import logging
 import math
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,20 +53,13 @@ import numpy as np
 from scipy.signal import lfilter
 from tqdm import tqdm
 
-from gluedose.controllers import Controller, accepts_preview, make_controller
-from gluedose.line._dosing import (
-    OPERATING_HZ,
-    U_MAX,
-    U_MIN,
-    BeltSignals,
-    belt_signals,
-    mean_tracking_delay,
-)
+from gluedose.controllers import Controller, make_controller
+from gluedose.line._dosing import BeltSignals, mean_tracking_delay
+from gluedose.line._plant import LineClock, LinePlant, draw_signals, line_clock
+from gluedose.line._program import LineProgram, ratio_schedule
 from gluedose.line._recipe import RAW_MATERIALS
-from gluedose.line._scenario import LayerConfig, LineScenario
-from gluedose.line._station import Alarm, MixingStation
-from gluedose.plants import Plant
-from gluedose.simulation import Actuator, LoopStep
+from gluedose.line._scenario import LineScenario
+from gluedose.line._station import Alarm
 
 log = logging.getLogger(__name__)
 
@@ -228,14 +224,6 @@ class LineResult:
     runtime_s: float = 0.0
 
 
-def ratio_schedule(changes: Sequence[tuple[float, float]], t: np.ndarray) -> np.ndarray:
-    """Piecewise-constant recipe ratio [%] at times ``t`` from ``(time, ratio)`` changes."""
-    out = np.full(t.shape, changes[0][1])
-    for when, value in changes[1:]:
-        out[t >= when] = value
-    return out
-
-
 def resin_metrics(
     dt: float,
     flow: np.ndarray,
@@ -302,257 +290,119 @@ def resin_metrics(
     return m, np.asarray(ro), np.asarray(to)
 
 
-@dataclass(frozen=True, slots=True, eq=False)
-class _Prepared:
-    n_warm: int
-    n_shift: int
-    t: np.ndarray  # flow-loop times from the start of the warm-up [s]
-    belts: dict[str, BeltSignals]
-    offset: dict[str, int]  # belt index of flow sample 0
-    flow_noise: dict[str, np.ndarray]
+def run_line(
+    sc: LineScenario,
+    plant: LinePlant,
+    program: LineProgram,
+    *,
+    progress: bool = False,
+    label: str = "line",
+) -> None:
+    """Drive ``program`` against the in-process ``plant`` over the whole time line."""
+    clock = plant.clock
+    step = sc.run.station_step
+    bar = tqdm(
+        total=clock.n_ticks * step, unit="s", desc=label, file=sys.stderr,
+        disable=not progress, mininterval=0.5, leave=False,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} s line time "
+        "[{elapsed}<{remaining}]",
+    )
+    start = clock.belt_lead + clock.n_warm
+    try:
+        program.start(plant)
+        for g in range(clock.belt_lead + clock.n_warm + clock.n_ticks * clock.sub):
+            program.cycle(plant, g)
+            plant.advance()
+            if g >= start and (g - start) % clock.sub == clock.sub - 1:
+                bar.update(step)
+    finally:
+        bar.close()
 
 
-def _prepare(sc: LineScenario) -> _Prepared:
+def line_run(sc: LineScenario, plant: LinePlant, program: LineProgram, lead: float
+             ) -> LineRun:
+    """Score a finished run of ``program`` on ``plant`` (module docstring)."""
     run = sc.run
-    dt = run.dt
-    n_warm = round(run.warm_up / dt)
-    n_shift = round(run.duration / dt)
-    t = (np.arange(n_warm + n_shift) - n_warm) * dt
-    seq = np.random.SeedSequence(run.seed)
-    belts, offset, noise = {}, {}, {}
-    for ly, child in zip(sc.layers, seq.spawn(len(sc.layers)), strict=True):
-        rng_belt, rng_meter = (np.random.default_rng(s) for s in child.spawn(2))
-        # Belt history before the warm-up: long enough that the blender is fed from the start.
-        hist = math.ceil((1.2 * ly.belt.transport_distance / ly.belt.min_speed + 10.0) / dt)
-        tb = (np.arange(hist + t.size) - hist - n_warm) * dt
-        belts[ly.name] = belt_signals(ly.belt, tb, rng_belt)
-        offset[ly.name] = hist
-        noise[ly.name] = ly.flowmeter_noise_std * rng_meter.standard_normal(t.size)
-    return _Prepared(n_warm, n_shift, t, belts, offset, noise)
-
-
-class _Loop:
-    """One layer's flow loop: plant, controller and the recorded signals."""
-
-    def __init__(
-        self,
-        sc: LineScenario,
-        ly: LayerConfig,
-        prep: _Prepared,
-        lead: float,
-        controller: Controller | None = None,
-    ) -> None:
-        dt = sc.run.dt
-        self.dt = dt
-        self.ly = ly
-        self.plant = Plant(sc.loop_model, dt)
-        self.ctrl = controller or make_controller(
-            sc.controller_kind, sc.controller.params, sc.design_context()
+    clock = plant.clock
+    names = [ly.name for ly in sc.layers]
+    start = clock.n_warm
+    end = clock.n_warm + clock.n_ticks * clock.sub
+    t_shift = (np.arange(start, end) - clock.n_warm) * run.dt
+    st_t = np.arange(clock.n_ticks) * run.station_step
+    layers = {}
+    for n in names:
+        d = program.layers[n]
+        belt = plant.belts[n]
+        sl = slice(clock.belt_lead - clock.belt_start[n],
+                   clock.belt_lead - clock.belt_start[n] + clock.n_warm + clock.n_shift)
+        arrival = belt.arrival_dry[sl]
+        ratio_true = ratio_schedule(d.changes, d.t)
+        flow, rsf = plant.flow[n], d.rsf
+        metrics, _, _ = resin_metrics(
+            run.dt, flow[:end], rsf[:end], ratio_true[:end], arrival[:end],
+            sc.blender_residence_time, start,
         )
-        self.step = LoopStep(self.ctrl, Actuator(U_MIN, U_MAX, sc.loop_rate_max, dt))
-        self.curve = ly.pump
-        self.q_op = ly.pump.operating_flow
-        self.scale = ly.pump.flow_scale
-        belt = prep.belts[ly.name]
-        sl = slice(prep.offset[ly.name], prep.offset[ly.name] + prep.t.size)
-        changes = sc.ratio_changes(ly.name)
-        # A loop that takes a preview gets the requirement now and the trajectory ahead, up to
-        # the shortest transport delay (what the weigher has already seen); the others get the
-        # requirement ``lead`` seconds ahead (their tracking delay) as their setpoint.
-        self.previewing = lead > 0.0 and accepts_preview(self.ctrl)
-        shift = 0.0 if self.previewing else lead
-        self.pred = belt.predicted_arrival_dry(shift)[sl]
-        self.weigher = belt.weigher_dry[sl]
-        self.arrival = belt.arrival_dry[sl]
-        self.estimate_now = self.pred if shift == 0.0 else belt.predicted_arrival_dry(0.0)[sl]
-        self.ratio_sp = ratio_schedule(changes, prep.t + shift)
-        self.ratio_true = ratio_schedule(changes, prep.t)
-        self.belt, self.belt_offset, self.t = belt, prep.offset[ly.name], prep.t
-        horizon = ly.belt.transport_distance / ly.belt.max_speed
-        self.leads = dt * np.arange(1, max(1, math.floor(horizon / dt)) + 1)
-        self.changes = changes
-        self.noise = prep.flow_noise[ly.name]
-        self.n_warm = prep.n_warm
-        n = prep.t.size
-        self.setpoint = np.empty(n)
-        self.flow = np.empty(n)
-        self.flow_meas = np.empty(n)
-        self.u = np.empty(n)
-        self.rsf = np.empty(n)
-        self.y = self.plant.output()
-        self.nonfinite = 0  # samples where the controller's u was NaN/Inf (held instead)
-
-    def run(self, k0: int, k1: int, rsf: float, available: float) -> float:
-        """Samples k0 ≤ k < k1; return the glue drawn [kg] (never more than ``available``)."""
-        dt = self.dt
-        plant, curve, step = self.plant, self.curve, self.step.auto
-        q_op, scale = self.q_op, self.scale
-        pred, ratio_sp, noise = self.pred, self.ratio_sp, self.noise
-        y = self.y
-        drawn = 0.0
-        for k in range(k0, k1):
-            q_sp = pred[k] * ratio_sp[k] / 100.0 / rsf
-            q = curve.flow_at(OPERATING_HZ + y)
-            left = available - drawn
-            if q * dt > left:
-                q = max(left, 0.0) / dt
-            q_m = q + noise[k]
-            ahead = None
-            if self.previewing:
-                # the required glue flow along the preview horizon, in loop units
-                ratio = ratio_schedule(self.changes, self.t[k] + self.leads)
-                dry = self.belt.forecast(k + self.belt_offset, self.leads)
-                ahead = (dry * ratio / 100.0 / rsf - q_op) / scale
-            u, ua, ok = step((q_m - q_op) / scale, (q_sp - q_op) / scale, ahead)
-            if not ok:
-                # A diverged controller: the loop step held the pump at the last good command,
-                # as the runtime's bad-output policy does; count it.
-                if self.nonfinite == 0:
-                    log.warning(
-                        "%s loop: controller %r returned u = %r at t = %.1f s; holding the "
-                        "pump at %.2f Hz deviation",
-                        self.ly.name, self.ctrl.kind, u, (k - self.n_warm) * dt, ua,
-                    )
-                self.nonfinite += 1
-            y = plant.step(ua)
-            drawn += q * dt
-            self.setpoint[k] = q_sp
-            self.flow[k] = q
-            self.flow_meas[k] = q_m
-            self.u[k] = ua
-            self.rsf[k] = rsf
-        self.y = y
-        return drawn
+        estimate_now = belt.predicted_arrival_dry(0.0)[sl]
+        perfect = estimate_now[:end] * ratio_true[:end] / 100.0 / rsf[:end]
+        floor, _, _ = resin_metrics(
+            run.dt, perfect, rsf[:end], ratio_true[:end], arrival[:end],
+            sc.blender_residence_time, start,
+        )
+        c = names.index(n)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ideal = ratio_true[start:end] / 100.0 * arrival[start:end] / rsf[start:end]
+        state = program.station.states[c]
+        layers[n] = LayerRun(
+            name=n,
+            t=t_shift,
+            weigher_dry=belt.weigher_dry[sl][start:end],
+            arrival_dry=arrival[start:end],
+            setpoint=d.setpoint[start:end],
+            flow=flow[start:end],
+            flow_meas=plant.flow_meas[n][start:end],
+            ideal_flow=ideal,
+            u=d.u[start:end],
+            resin_fraction=rsf[start:end],
+            ratio_target=ratio_true[start:end],
+            station_t=st_t,
+            case_level=plant.levels[n],
+            step=program.steps[n],
+            batches_completed=state.batches_completed,
+            batches_aborted=state.batches_aborted,
+            case_dry_s=plant.case_dry_s[n],
+            controller_nonfinite_samples=d.block.bad_outputs,
+            metrics=metrics,
+            floor=floor,
+        )
+    phys = plant.station.physics
+    return LineRun(
+        lead=lead,
+        layers=layers,
+        alarms=tuple(sorted(program.station.alarms, key=lambda a: a.time)),
+        station_t=st_t,
+        tanks=plant.tanks,
+        raw_used_kg={m: float(v) for m, v in zip(RAW_MATERIALS, phys.drawn_from_tanks,
+                                                 strict=True)},
+        waste_kg={m: float(v) for m, v in zip(RAW_MATERIALS, phys.waste, strict=True)},
+        refilled_kg={m: float(v) for m, v in zip(RAW_MATERIALS, plant.station.refilled_kg,
+                                                 strict=True)},
+    )
 
 
 def _run(
     sc: LineScenario,
-    prep: _Prepared,
+    signals: tuple[LineClock, dict[str, BeltSignals], dict[str, np.ndarray]],
     lead: float,
     *,
     progress: bool,
     label: str,
     controllers: Callable[[str], Controller] | None = None,
 ) -> LineRun:
-    run = sc.run
-    sub = run.substeps
-    n_ticks = prep.n_shift // sub
-    names = [ly.name for ly in sc.layers]
-    loops = {
-        ly.name: _Loop(sc, ly, prep, lead, controllers(ly.name) if controllers else None)
-        for ly in sc.layers
-    }
-    station = MixingStation(
-        sc.materials,
-        {ly.name: ly.case for ly in sc.layers},
-        {ly.name: ly.glue for ly in sc.layers},
-        sc.station,
-        sc.faults,
-        sc.refills,
-    )
-    glue_changes = {n: sc.glue_changes(n) for n in names}
-    next_glue = dict.fromkeys(names, 0)
-
-    # Resin solids fraction of a case that is empty: that of its recipe.
-    recipe_rsf = {ly.name: ly.glue.resin_solids_fraction(sc.materials) for ly in sc.layers}
-    rsf_last = {n: station.case_resin_solids_fraction(n) or recipe_rsf[n] for n in names}
-
-    # Warm-up: loops only, case not drawn, station idle.
-    for n in names:
-        loops[n].run(0, prep.n_warm, rsf_last[n], math.inf)
-
-    st_t = np.arange(n_ticks) * run.station_step
-    levels = {n: np.empty(n_ticks) for n in names}
-    steps = {n: np.empty(n_ticks, dtype=int) for n in names}
-    tanks = np.empty((n_ticks, len(RAW_MATERIALS)))
-    dry_s = dict.fromkeys(names, 0.0)
-    bar = tqdm(
-        total=n_ticks * run.station_step, unit="s", desc=label, file=sys.stderr,
-        disable=not progress, mininterval=0.5, leave=False,
-        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} s line time "
-        "[{elapsed}<{remaining}]",
-    )
-    try:
-        for j in range(n_ticks):
-            t = j * run.station_step
-            for n in names:
-                ch = glue_changes[n]
-                while next_glue[n] < len(ch) and ch[next_glue[n]][0] <= t:
-                    station.set_recipe(n, ch[next_glue[n]][1])
-                    next_glue[n] += 1
-            draws = {}
-            k0 = prep.n_warm + j * sub
-            for n in names:
-                rsf = station.case_resin_solids_fraction(n)
-                if rsf is None:
-                    rsf = rsf_last[n]
-                rsf_last[n] = rsf
-                mass = station.case_mass(n)
-                if mass <= 0.0:
-                    dry_s[n] += run.station_step
-                draws[n] = loops[n].run(k0, k0 + sub, rsf, mass)
-            for n in names:
-                levels[n][j] = station.case_mass(n)
-                steps[n][j] = int(station.step_of(n))
-            tanks[j] = station.physics.tanks
-            station.tick(t, run.station_step, draws)
-            bar.update(run.station_step)
-    finally:
-        bar.close()
-
-    start = prep.n_warm
-    end = prep.n_warm + n_ticks * sub
-    t_shift = prep.t[start:end]
-    layers = {}
-    for n in names:
-        lp = loops[n]
-        metrics, _, _ = resin_metrics(
-            run.dt, lp.flow[:end], lp.rsf[:end], lp.ratio_true[:end], lp.arrival[:end],
-            sc.blender_residence_time, start,
-        )
-        perfect = lp.estimate_now[:end] * lp.ratio_true[:end] / 100.0 / lp.rsf[:end]
-        floor, _, _ = resin_metrics(
-            run.dt, perfect, lp.rsf[:end], lp.ratio_true[:end], lp.arrival[:end],
-            sc.blender_residence_time, start,
-        )
-        c = names.index(n)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ideal = lp.ratio_true[start:end] / 100.0 * lp.arrival[start:end] / lp.rsf[start:end]
-        layers[n] = LayerRun(
-            name=n,
-            t=t_shift,
-            weigher_dry=lp.weigher[start:end],
-            arrival_dry=lp.arrival[start:end],
-            setpoint=lp.setpoint[start:end],
-            flow=lp.flow[start:end],
-            flow_meas=lp.flow_meas[start:end],
-            ideal_flow=ideal,
-            u=lp.u[start:end],
-            resin_fraction=lp.rsf[start:end],
-            ratio_target=lp.ratio_true[start:end],
-            station_t=st_t,
-            case_level=levels[n],
-            step=steps[n],
-            batches_completed=station.states[c].batches_completed,
-            batches_aborted=station.states[c].batches_aborted,
-            case_dry_s=dry_s[n],
-            controller_nonfinite_samples=lp.nonfinite,
-            metrics=metrics,
-            floor=floor,
-        )
-    phys = station.physics
-    return LineRun(
-        lead=lead,
-        layers=layers,
-        alarms=tuple(sorted(station.alarms, key=lambda a: a.time)),
-        station_t=st_t,
-        tanks=tanks,
-        raw_used_kg={m: float(v) for m, v in zip(RAW_MATERIALS, phys.drawn_from_tanks,
-                                                 strict=True)},
-        waste_kg={m: float(v) for m, v in zip(RAW_MATERIALS, phys.waste, strict=True)},
-        refilled_kg={m: float(v) for m, v in zip(RAW_MATERIALS, station.refilled_kg,
-                                                 strict=True)},
-    )
+    clock, belts, noise = signals
+    plant = LinePlant(sc, clock, belts, noise)
+    program = LineProgram(sc, lead, clock, controllers)
+    run_line(sc, plant, program, progress=progress, label=label)
+    return line_run(sc, plant, program, lead)
 
 
 def choose_lead(sc: LineScenario) -> tuple[float, str, float | None]:
@@ -617,7 +467,8 @@ def simulate_line(
     t0 = time.perf_counter()
     lead, rule, mean = choose_lead(sc)
     log.info("preview lead %.2f s (%s)", lead, rule)
-    prep = _prepare(sc)
+    clock = line_clock(sc)
+    prep = (clock, *draw_signals(sc, clock))
     with_preview = _run(sc, prep, lead, progress=progress, label="line (preview)",
                         controllers=controllers)
     without = (
