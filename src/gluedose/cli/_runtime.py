@@ -195,6 +195,11 @@ def run_run(args: argparse.Namespace) -> int:
     from gluedose.runtime import build_settings, run, runtime_controller
 
     _log_level(args)
+    from gluedose.runtime._line_program import line_target, run_line_cli
+
+    line = line_target(args.target)
+    if line is not None:  # a line scenario: both loops and the station against its twin
+        return run_line_cli(args, line)
     s = build_settings(args.target, plant=args.plant, controller=args.controller,
                        period=args.period, duration=args.duration, clock=args.clock,
                        speed=args.speed, faults=args.faults, out=args.out,

@@ -28,7 +28,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import signal
 import sys
 import time
 from collections.abc import Callable
@@ -48,6 +47,7 @@ from gluedose.runtime._priority import normal_priority, raise_priority
 from gluedose.runtime._run_plot import plot_run
 from gluedose.runtime._scheduler import FixedRateScheduler, LockstepClock, RealtimeClock
 from gluedose.runtime._services import Services
+from gluedose.runtime._signals import run_until_signal
 from gluedose.runtime._twin import Twin
 from gluedose.runtime._twin_process import STARTUP_S, TwinProcess
 
@@ -340,18 +340,4 @@ def _finish(summary: dict[str, Any], s: RunSettings, out: Path, loop: LoopRun,
 
 def run(s: RunSettings, *, announce: bool = False) -> dict[str, Any]:
     """Run until the end or SIGINT/SIGTERM (then: safe output, historian closed, summary)."""
-
-    async def main() -> dict[str, Any]:
-        stop = asyncio.Event()
-        aloop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
-                aloop.add_signal_handler(sig, stop.set)
-        try:
-            return await run_async(s, stop, announce=announce)
-        finally:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                with contextlib.suppress(NotImplementedError, RuntimeError, ValueError):
-                    aloop.remove_signal_handler(sig)
-
-    return asyncio.run(main())
+    return run_until_signal(lambda stop: run_async(s, stop, announce=announce))

@@ -1,0 +1,317 @@
+"""``gluedose run LINE-SCENARIO``: the dosing line's control program on the runtime.
+
+The program is :class:`~gluedose.line.LineProgram` — the ratio setpoints with the belt →
+blender preview, one :class:`~gluedose.blocks.LoopBlock` per layer (the block ``gluedose run``
+drives for one loop), the station's sequencers at the station step — and the plant is the line's
+physics, :class:`~gluedose.line.LinePlant` (belts with load cell and encoder, pumps with their
+characteristic, flowmeters, the station hardware with its faults and refills), both those of
+``gluedose line``: nothing is re-implemented. One :class:`~gluedose.runtime.FixedRateScheduler`
+runs both loops every flow period and the station every ``station_dt``; each period of each loop
+is a historian row (loop = the layer), each station alarm and each loop alarm an event.
+
+``--clock lockstep``: one period per cycle as fast as the machine allows; the run is then
+``gluedose line``'s shift with preview, sample for sample (the same scores, batches and alarms).
+``--clock realtime`` (``--speed X``): the same periods on the wall clock, X times faster; the
+plant is the in-process line physics advanced once per period.
+
+DIR/summary.json: the runtime's facts (samples per loop, overruns, lateness, CPU, historian rows
+and gaps) and, per layer, line.json's fields (``layers``: ``resin_ratio_error_pct``,
+``glue_used_kg``, ``batches_completed``, …; ``alarms``; ``station``), the station's mass balance.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gluedose._io import prepare_out_dir, write_json
+from gluedose.blocks import LoopOutput
+from gluedose.errors import ConfigError
+from gluedose.historian import open_reader
+from gluedose.line import LineResult, LineScenario, line_summary
+from gluedose.line._plant import LinePlant, line_clock
+from gluedose.line._program import LineProgram
+from gluedose.line._simulate import choose_lead, line_run
+from gluedose.runtime._historian import Historian
+from gluedose.runtime._scheduler import (
+    CycleTiming,
+    FixedRateScheduler,
+    LockstepClock,
+    RealtimeClock,
+)
+from gluedose.runtime._signals import run_until_signal
+
+__all__ = ["LineRunner", "run_line"]
+
+CLOCKS = ("lockstep", "realtime")
+
+
+def _say(text: str) -> None:
+    print(f"gluedose run: {text}", file=sys.stderr, flush=True)
+
+
+class LineRunner:
+    """One line run: plant, program, historian, scheduler (module docstring).
+
+    Parameters
+    ----------
+    sc : LineScenario
+        The line (its ``[controller]`` drives both loops).
+    out : path
+        Output folder.
+    clock : str
+        ``lockstep`` or ``realtime``.
+    speed : float
+        Realtime only: plant time per wall time, > 0.
+    """
+
+    def __init__(self, sc: LineScenario, out: str | Path, *, clock: str = "lockstep",
+                 speed: float = 1.0) -> None:
+        if clock not in CLOCKS:
+            raise ConfigError(f"--clock must be one of {list(CLOCKS)}, got {clock!r}")
+        if not (math.isfinite(speed) and speed > 0):
+            raise ConfigError(f"--speed must be a number > 0, got {speed!r}")
+        self.sc = sc
+        self.out = Path(out)
+        self.clock_kind = clock
+        self.speed = speed
+        self.lead, self.lead_rule, self.mean_delay = choose_lead(sc)
+        self.timeline = line_clock(sc)
+        self.plant = LinePlant(sc, self.timeline)
+        self.program = LineProgram(sc, self.lead, self.timeline)
+        self.historian: Historian | None = None
+        self.rows = dict.fromkeys(self.program.names, 0)
+        self._alarms_seen = 0
+        self.loop_alarms = dict.fromkeys(self.program.names, 0)
+        self.program.listeners.append(self._record)
+
+    # -- the historian ----------------------------------------------------------------------
+    def _record(self, k: int, outs: dict[str, LoopOutput]) -> None:
+        h = self.historian
+        if h is None:
+            return
+        dt = self.timeline.dt
+        t = k * dt
+        for name, out in outs.items():
+            events = [(e.kind, e.text) for e in out.events]
+            self.loop_alarms[name] += sum(1 for e in out.events if e.kind == "alarm")
+            h.period(name, out.k, t, out.sp, out.pv, out.pv_raw, out.cv, out.cv_applied,
+                     out.mode, out.status, None, events)
+            self.rows[name] += 1
+        alarms = self.program.station.alarms
+        for a in alarms[self._alarms_seen:]:
+            h.event("station", t, "alarm", f"{a.kind} at shift time {a.time:g} s: {a.text}")
+        self._alarms_seen = len(alarms)
+
+    # -- the run ----------------------------------------------------------------------------
+    @property
+    def cycles(self) -> int:
+        """Periods of the run: the weighers' lead, the warm-up, the shift."""
+        c = self.timeline
+        return c.belt_lead + c.n_warm + c.n_ticks * c.sub
+
+    async def run(self, stop: asyncio.Event, *, announce: bool = False) -> dict[str, Any]:
+        """Run until the shift ends or ``stop`` is set; write DIR; return the summary."""
+        out = prepare_out_dir(self.out)
+        sc, plant, program = self.sc, self.plant, self.program
+        h = self.historian = Historian(out / "history.sqlite")
+        kind = sc.controller_kind
+        for name in program.names:
+            h.event(name, 0.0, "mode", f"start: {kind} on the line twin {sc.name} "
+                    f"(in-process, {self.clock_kind}), loop {name}, period {sc.run.dt:g} s, "
+                    f"station step {sc.run.station_step:g} s, preview lead {self.lead:.2f} s")
+        dt = self.timeline.dt
+        period = dt if self.clock_kind == "lockstep" else dt / self.speed
+        clk = LockstepClock(lambda t: None) if self.clock_kind == "lockstep" else RealtimeClock()
+        scheduler = FixedRateScheduler(period, clk)
+        program.start(plant)
+
+        async def cycle(tm: CycleTiming) -> None:
+            program.cycle(plant, tm.k)
+            plant.advance()
+
+        async def skip(g: int) -> None:  # an overrun: the program still sees this period
+            program.cycle(plant, g)
+            plant.advance()
+
+        if announce:
+            _say(f"running {kind} on both loops of {sc.name} ({self.clock_kind}"
+                 + (f", speed {self.speed:g}" if self.clock_kind == "realtime" else "")
+                 + f"), {self.cycles} periods of {dt:g} s: Ctrl-C to stop")
+        wall0, cpu0 = time.monotonic(), time.process_time()
+        try:
+            await scheduler.run(cycle, skip=skip, cycles=self.cycles, stop=stop)
+        finally:
+            wall_s, cpu_s = time.monotonic() - wall0, time.process_time() - cpu0
+            for name in program.names:
+                h.event(name, self.rows[name] * dt, "mode", "stop: the pump to its safe value")
+                plant.pump(name, program.layers[name].block.config.u_safe)
+            h.close()
+        summary = self.summary(scheduler, wall_s, cpu_s)
+        summary["wrote"] = [str(out / "history.sqlite"), str(out / "summary.json")]
+        write_json(out / "summary.json", summary)
+        return summary
+
+    def summary(self, scheduler: FixedRateScheduler, wall_s: float, cpu_s: float
+                ) -> dict[str, Any]:
+        """The summary.json record (module docstring)."""
+        sc, plant, program = self.sc, self.plant, self.program
+        lat = scheduler.stats.lateness
+        c = self.timeline
+        complete = scheduler.periods >= self.cycles
+
+        def ms(v: float | None) -> float | None:
+            return None if v is None else v * 1e3
+        doc: dict[str, Any] = {
+            "samples": {n: self.rows[n] for n in program.names},
+            "overruns": scheduler.stats.overruns,
+            "lateness_ms": {"p50": ms(lat.quantile(0.5)), "p99": ms(lat.quantile(0.99)),
+                            "max": ms(lat.max if lat.count else None)},
+            "skipped_periods": scheduler.stats.skipped,
+            "scenario": sc.name,
+            "controller": sc.controller_kind,
+            "plant": "twin (the line's physics, in-process)",
+            "clock": self.clock_kind,
+            "period": c.dt,
+            "station_period": sc.run.station_step,
+            "speed": self.speed if self.clock_kind == "realtime" else None,
+            "preview_lead_s": self.lead,
+            "wall_s": wall_s,
+            "cpu_s": cpu_s,
+            "cpu_percent": 100.0 * cpu_s / wall_s if wall_s > 0 else None,
+            "historian": self._historian_facts(),
+            "loop_alarms": dict(self.loop_alarms),
+            "bad_controller_outputs": {n: d.block.bad_outputs
+                                       for n, d in program.layers.items()},
+            "complete": complete,
+        }
+        if complete:
+            res = LineResult(scenario=sc, lead=self.lead, lead_rule=self.lead_rule,
+                             mean_tracking_delay=self.mean_delay,
+                             preview=line_run(sc, plant, program, self.lead), no_preview=None,
+                             controller_parameters=dict(next(iter(
+                                 program.layers.values())).ctrl.parameters))
+            line = line_summary(res)
+            doc["layers"] = line["layers"]
+            doc["alarms"] = line["alarms"]
+            doc["station"] = line["station"]
+            doc["mass_balance_kg"] = self.mass_balance()
+        return doc
+
+    def mass_balance(self) -> float:
+        """Raw materials drawn − (cases gained + barrels + waste + glue pumped) [kg]: 0 when
+        the books close."""
+        st = self.plant.station
+        phys = st.physics
+        c = self.timeline
+        case0 = sum((self.sc.layer(n).case.initial or 0.0) for n in self.program.names)
+        pumped = sum(float(np.sum(self.plant.flow[n][c.n_warm:c.n_warm + c.n_ticks * c.sub]))
+                     * c.dt for n in self.program.names)
+        return float(np.sum(phys.drawn_from_tanks) - (np.sum(phys.case) - case0)
+                     - np.sum(phys.barrels) - np.sum(phys.waste) - pumped)
+
+    def _historian_facts(self) -> dict[str, Any]:
+        """Rows per loop as read back, and the gaps: periods of k missing from 0 to the last."""
+        reader = open_reader(self.out / "history.sqlite")
+        try:
+            runs = [r for r in reader.runs() if r.loop in self.rows]
+            facts: dict[str, Any] = {}
+            for r in runs:
+                ks: list[int] = []
+                for chunk in reader.samples(r.run, r.loop, resolution="raw"):
+                    i = chunk.columns.index("k")
+                    ks.extend(int(row[i]) for row in chunk.rows)
+                kk = np.asarray(sorted(ks))
+                gaps = int(np.sum(np.diff(kk) > 1)) + (1 if kk.size and kk[0] != 0 else 0)
+                facts[r.loop] = {"rows": int(kk.size), "written": self.rows[r.loop],
+                                 "gaps": gaps}
+            return facts
+        finally:
+            reader.close()
+
+
+def run_line(sc: LineScenario, out: str | Path, *, clock: str = "lockstep", speed: float = 1.0,
+             announce: bool = False) -> dict[str, Any]:
+    """Run the line until the shift ends or SIGINT/SIGTERM; return the summary."""
+    runner = LineRunner(sc, out, clock=clock, speed=speed)
+    return run_until_signal(lambda stop: runner.run(stop, announce=announce))
+
+
+#: ``gluedose run`` flags a line run does not take (yet), with what their value would mean
+_NOT_FOR_LINES = ("period", "faults", "watchdog", "connect_timeout", "priority", "serve", "hmi",
+                  "users", "pki", "insecure")
+
+
+def line_target(target: str | None) -> LineScenario | None:
+    """The line scenario ``target`` names (a built-in line or a TOML file with ``[layers]``)."""
+    import tomllib
+
+    from gluedose.line import load_line_scenario
+    from gluedose.simulation import builtin_scenarios
+
+    if target is None:
+        return None
+    if builtin_scenarios().get(target) == "line":
+        return load_line_scenario(target)
+    path = Path(target)
+    if path.suffix == ".toml" and path.is_file():
+        try:
+            doc = tomllib.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return None  # the flow-scenario reader names the problem
+        if "layers" in doc:
+            return load_line_scenario(path)
+    return None
+
+
+def run_line_cli(args: Any, sc: LineScenario) -> int:
+    """``gluedose run LINE``: check the flags, run, print the per-layer table."""
+    import dataclasses
+
+    for name in _NOT_FOR_LINES:
+        if getattr(args, name, None) not in (None, False):
+            flag = "--" + name.replace("_", "-")
+            raise ConfigError(f"{flag}: not available for a line run ({sc.name} is a line "
+                              "scenario: both loops and the station against its twin)")
+    if args.plant not in (None, "twin"):
+        raise ConfigError(f"--plant {args.plant}: a line run drives the line's twin only "
+                          "(--plant twin)")
+    if args.controller:
+        try:
+            sc = sc.with_controller(args.controller)
+        except ConfigError as e:
+            raise ConfigError(f"--controller {args.controller}: {e}") from None
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ConfigError(f"--duration must be > 0 s for a line run (a shift), got "
+                              f"{args.duration!r}")
+        end = args.duration
+        try:  # the first ``end`` seconds of the shift: what happens later is not played
+            sc = dataclasses.replace(
+                sc, run=dataclasses.replace(sc.run, duration=end),
+                recipe_changes=tuple(c for c in sc.recipe_changes if c.time <= end),
+                refills=tuple(r for r in sc.refills if r.time <= end),
+                faults=tuple(f for f in sc.faults if f.start <= end))
+        except ConfigError as e:
+            raise ConfigError(f"--duration {args.duration:g}: {e}") from None
+    s = run_line(sc, args.out or "gluedose-run", clock=args.clock or "realtime",
+                 speed=1.0 if args.speed is None else args.speed, announce=True)
+    print(f"{sc.name}: {sum(s['samples'].values())} samples on {len(s['samples'])} loops, "
+          f"{s['overruns']} overruns, CPU {s['cpu_percent'] or 0:.0f} %, historian gaps "
+          f"{sum(h['gaps'] for h in s['historian'].values())}")
+    if "layers" in s:
+        print("| layer | resin ratio error % | MAD % | glue kg | batches |")
+        print("|---|---|---|---|---|")
+        for name, ly in s["layers"].items():
+            print(f"| {name} | {ly['resin_ratio_error_pct']:+.4f} | "
+                  f"{ly['resin_ratio_mad_pct']:.3f} | {ly['glue_used_kg']:.0f} | "
+                  f"{ly['batches_completed']} |")
+        print(f"{len(s['alarms'])} station alarm(s), mass balance {s['mass_balance_kg']:.2e} kg")
+    print(f"wrote {', '.join(s['wrote'])}")
+    return 0
