@@ -26,8 +26,11 @@ the *agitator* mixes the batch. Modelled:
   solids fraction is known; the glue pump draws from it. Levels are masses [kg].
 
 Injected faults (:class:`Fault`): ``level-detector-stuck`` (never trips), ``valve-stuck-open``
-(the throttle valve opens but will not close), ``ball-valve-stuck-closed`` (no discharge). An empty
-raw-material tank needs no injection: it follows from the tank contents and refills.
+(the throttle valve opens but will not close), ``ball-valve-stuck-closed`` (no discharge),
+``agitator-stuck`` (its running feedback stays off), ``tank-empty`` (a tank drained at once);
+the sensor faults of the dosing side (``belt-scale-drift``, ``flowmeter-frozen``) act in
+:mod:`gluedose.line._plant`. A tank running empty needs no injection: it follows from the tank
+contents and refills.
 """
 
 from __future__ import annotations
@@ -44,11 +47,17 @@ from gluedose.line._recipe import RAW_MATERIALS, RawMaterial, material_index
 from gluedose.line._sequencer import N_MAT, CaseCommands, CaseSensors, StationConfig
 
 #: Faults that can be injected into one (case, material) element.
-FAULT_KINDS: tuple[str, ...] = (
+BARREL_FAULTS: tuple[str, ...] = (
     "level-detector-stuck",
     "valve-stuck-open",
     "ball-valve-stuck-closed",
 )
+#: Faults of one layer's equipment: its agitator, its belt scale, its flowmeter.
+LAYER_FAULTS: tuple[str, ...] = ("agitator-stuck", "belt-scale-drift", "flowmeter-frozen")
+#: Faults of one raw-material tank (shared by the cases).
+TANK_FAULTS: tuple[str, ...] = ("tank-empty",)
+#: Every fault kind of a line scenario.
+FAULT_KINDS: tuple[str, ...] = BARREL_FAULTS + LAYER_FAULTS + TANK_FAULTS
 
 #: The two glue mixing cases of [P], one per board layer.
 LAYERS: tuple[str, ...] = ("surface", "core")
@@ -56,34 +65,45 @@ LAYERS: tuple[str, ...] = ("surface", "core")
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Fault:
-    """An injected equipment fault on one barrel of one case.
+    """An injected equipment fault.
 
     Parameters
     ----------
     kind : str
-        One of :data:`FAULT_KINDS`.
-    layer : str
-        Case ("surface" or "core").
-    material : str
-        Raw material whose barrel equipment fails.
+        One of :data:`FAULT_KINDS`: a barrel's (:data:`BARREL_FAULTS`: layer and material), a
+        layer's (:data:`LAYER_FAULTS`: layer; ``agitator-stuck`` the agitator does not run
+        whatever its command, ``belt-scale-drift`` the load cell reads ``value`` % more per
+        minute of the fault, ``flowmeter-frozen`` the flowmeter repeats its reading of the
+        fault's start) or a tank's (``tank-empty``: material; the tank is drained at the
+        fault's start, a leak).
+    layer : str or None
+        Case ("surface" or "core"); None for a tank.
+    material : str or None
+        Raw material whose barrel equipment or tank fails; None for a layer's fault.
     start : float
         Fault onset [s], >= 0.
     end : float
         Repair time [s], > start (default: never repaired).
+    value : float
+        ``belt-scale-drift``: drift rate [% of the reading per minute], finite.
     """
 
     kind: str
-    layer: str
-    material: str
+    layer: str | None = None
+    material: str | None = None
     start: float = 0.0
     end: float = math.inf
+    value: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in FAULT_KINDS:
             raise ConfigError(f"kind must be one of {list(FAULT_KINDS)}, got {self.kind!r}")
-        if self.layer not in LAYERS:
+        if self.kind not in TANK_FAULTS and self.layer not in LAYERS:
             raise ConfigError(f"layer must be one of {list(LAYERS)}, got {self.layer!r}")
-        material_index(self.material)
+        if self.kind not in LAYER_FAULTS:
+            material_index(self.material or "")
+        if not math.isfinite(self.value):
+            raise ConfigError(f"value must be a finite number, got {self.value!r}")
         start = nonnegative_param("start", self.start)
         end = float(self.end)
         if not end > start:
@@ -164,6 +184,13 @@ class FaultSet:
             for f in self.faults
         )
 
+    def of_layer(self, kind: str, layer: str, t: float) -> Fault | None:
+        """The fault ``kind`` of ``layer``'s equipment present at ``t`` (None: healthy)."""
+        for f in self.faults:
+            if f.kind == kind and f.layer == layer and f.active(t):
+                return f
+        return None
+
 
 def read_sensors(
     materials: Sequence[RawMaterial],
@@ -189,6 +216,7 @@ def read_sensors(
         tank_empty=tuple(
             bool(phys.tanks[i] <= m.tank_empty) for i, m in enumerate(materials)
         ),
+        agitator_running=faults.of_layer("agitator-stuck", faults.layers[case], t) is None,
     )
 
 

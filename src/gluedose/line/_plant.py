@@ -163,8 +163,12 @@ class LinePlant:
         if b < 0:
             return None
         s = self.belts[name]
-        return BeltReading(float(s.position_meas[b]), float(s.load_meas[b]),
-                           float(s.speed_meas[b]))
+        load = float(s.load_meas[b])
+        t = self.clock.time(self.g)
+        drift = self.station.faults.of_layer("belt-scale-drift", name, t)
+        if drift is not None:  # the load cell reads value % more per minute of the fault
+            load *= 1.0 + drift.value / 100.0 * (t - drift.start) / 60.0
+        return BeltReading(float(s.position_meas[b]), load, float(s.speed_meas[b]))
 
     def flowmeter(self, name: str) -> float:
         """The flowmeter of ``name`` now [kg/s]."""
@@ -221,7 +225,9 @@ class LinePlant:
             if q * dt > left:
                 q = max(left, 0.0) / dt
             p.q = q
-            p.q_meas = q + p.noise[k]
+            t = c.time(self.g)
+            if self.station.faults.of_layer("flowmeter-frozen", n, t) is None:
+                p.q_meas = q + p.noise[k]  # else: the meter repeats its last reading
             self.flow[n][k] = q
             self.flow_meas[n][k] = p.q_meas
 

@@ -59,8 +59,10 @@ Top level: ``name`` (str), ``description`` (str).
 ``[[refills]]``
     ``time`` [s], ``material``, ``mass`` [kg]: an operator refills a tank.
 ``[[faults]]``
-    ``kind`` ∈ level-detector-stuck, valve-stuck-open, ball-valve-stuck-closed; ``layer``,
-    ``material``, ``start`` [s] (0), ``end`` [s] (never).
+    ``kind`` ∈ level-detector-stuck, valve-stuck-open, ball-valve-stuck-closed (a barrel's:
+    ``layer``, ``material``), agitator-stuck, flowmeter-frozen, belt-scale-drift (a layer's:
+    ``layer``; the drift's ``value`` [% of the reading per minute]), tank-empty (a tank's:
+    ``material``); ``start`` [s] (0), ``end`` [s] (never).
 
 Unknown tables or keys, wrong types, NaN or infinite numbers, negative recipe shares, shares not
 summing to 100 %, unknown raw materials and impossible levels raise
@@ -80,6 +82,7 @@ from gluedose._validation import nonnegative_param, positive_param
 from gluedose.controllers import DesignContext, make_controller
 from gluedose.errors import ConfigError
 from gluedose.line._dosing import U_MAX, U_MIN, BeltChange, BeltConfig, PumpCurve
+from gluedose.line._physics import BARREL_FAULTS, LAYER_FAULTS, TANK_FAULTS
 from gluedose.line._recipe import (
     MATERIAL_DEFAULTS,
     RAW_MATERIALS,
@@ -563,15 +566,25 @@ def parse_line_scenario(doc: Mapping[str, Any], source: str = "<python>") -> Lin
 
     faults = []
     for ft in top.tables("faults"):
-        ft.required("kind", "layer", "material")
+        ft.required("kind")
+        kind = ft.string("kind")
+        if kind in BARREL_FAULTS:
+            ft.required("layer", "material")
+        elif kind in TANK_FAULTS:
+            ft.required("material")
+        elif kind in LAYER_FAULTS:
+            ft.required("layer")
         mat = ft.string("material")
-        _check_material(ft, mat)
+        if mat is not None:
+            _check_material(ft, mat)
         fd = dict(
-            kind=ft.string("kind"), layer=ft.string("layer"), material=mat,
-            start=ft.number("start"), end=ft.number("end"),
+            kind=kind, layer=ft.string("layer"), material=mat,
+            start=ft.number("start"), end=ft.number("end"), value=ft.number("value"),
         )
-        ft.done(("kind", "layer", "material", "start", "end"))
-        faults.append(_build(Fault, ft, **fd))
+        if kind == "belt-scale-drift":
+            ft.required("value")
+        ft.done(("kind", "layer", "material", "start", "end", "value"))
+        faults.append(_build(Fault, ft, **{k: v for k, v in fd.items() if v is not None}))
 
     top.done(("name", "description", "run", "loop", "controller", "preview", "blender",
               "station", "materials", "layers", "recipe_changes", "refills", "faults"))

@@ -26,7 +26,9 @@ so the case composition is always a mix of correct batches.
 
 Alarms (``kind``): ``level-detector-timeout``, ``valve-not-closed``, ``discharge-timeout``,
 ``batch-held`` (a fill waits for an empty tank), ``raw-material-low``, ``raw-material-empty``,
-``case-low-low`` (with the estimated time to dry), ``case-dry``. Level alarms are latched and
+``case-low-low`` (with the estimated time to dry), ``case-dry``, ``agitator-stuck`` (the
+agitator's running feedback is off while the batch mixes: the mixing time waits for it). Level
+alarms are latched and
 re-armed when the condition clears; step alarms are raised once per batch attempt.
 """
 
@@ -187,6 +189,8 @@ class CaseSensors:
         Closed feedback of the throttle valve.
     tank_empty : tuple of bool
         Raw-material tank empty switch.
+    agitator_running : bool
+        Running feedback of the case's agitator.
     """
 
     level: float
@@ -194,6 +198,7 @@ class CaseSensors:
     barrel_empty: tuple[bool, ...]
     valve_closed: tuple[bool, ...]
     tank_empty: tuple[bool, ...]
+    agitator_running: bool = True
 
 
 @dataclass(frozen=True, slots=True)
@@ -511,6 +516,17 @@ def sequencer_step(
         return s, CaseCommands(s.setpoints, NO, (True,) * N_MAT, NO), alarms
 
     if step is Step.AGITATE:
+        if not sensors.agitator_running:  # agitation time counts only while it runs
+            if "agitator" not in latched:
+                latched.add("agitator")
+                alarms.append(Alarm(t, "agitator-stuck", f"{cfg.layer} case agitator not "
+                                    f"running: batch {s.attempt} waits, "
+                                    f"{max(st.agitate_time - s.t_step, 0.0):.0f} s of mixing "
+                                    "left"))
+            return replace(s, latched=frozenset(latched)), closed_commands(s.setpoints), alarms
+        if "agitator" in latched:
+            latched.discard("agitator")
+            s = replace(s, latched=frozenset(latched))
         if s.t_step >= st.agitate_time:
             s = replace(
                 s, step=Step.IDLE, t_step=0.0, batches_completed=s.batches_completed + 1,

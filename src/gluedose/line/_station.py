@@ -114,8 +114,10 @@ class StationHardware:
         self.station = station
         self.layers = tuple(cases)
         self.faults = FaultSet(
-            tuple(f for f in faults if f.layer in self.layers), self.layers
+            tuple(f for f in faults if f.layer is None or f.layer in self.layers), self.layers
         )
+        self._drained: set[int] = set()
+        self.drained_kg = np.zeros(N_MAT)
         self.refills = sorted(refills, key=lambda r: r.time)
         self._next_refill = 0
         n = len(self.layers)
@@ -147,7 +149,15 @@ class StationHardware:
         return float(comp @ self._rs / total)
 
     def refill(self, t: float) -> None:
-        """The operator's refills due at ``t``."""
+        """The operator's refills due at ``t`` (and a ``tank-empty`` fault starting)."""
+        for i, f in enumerate(self.faults.faults):
+            if f.kind == "tank-empty" and f.active(t) and i not in self._drained:
+                self._drained.add(i)
+                m = material_index(f.material or "")
+                self.drained_kg[m] += self.physics.tanks[m]
+                log.info("t = %.0f s: %s tank drained (%.0f kg lost)", t, f.material,
+                         self.physics.tanks[m])
+                self.physics.tanks[m] = 0.0
         while self._next_refill < len(self.refills) and self.refills[self._next_refill].time <= t:
             r = self.refills[self._next_refill]
             self._next_refill += 1
