@@ -27,7 +27,7 @@ def short_shift(duration=240.0):
 def both(tmp_path_factory):
     sc = short_shift()
     out = tmp_path_factory.mktemp("line-run")
-    summary = run_line(sc, out, clock="lockstep")
+    summary = run_line(sc, out, clock="lockstep", plant="twin")  # over the twin's tag list
     return sc, out, summary, simulate_line(sc, compare=False)
 
 
@@ -89,8 +89,8 @@ def test_cli_runs_the_first_minute_of_the_shift(tmp_path, capsys):
     assert "historian gaps 0" in out
 
 
-@pytest.mark.parametrize("flag", [["--period", "0.2"], ["--plant", "opc.tcp://127.0.0.1:4840"],
-                                  ["--duration", "-5"]])
+@pytest.mark.parametrize("flag", [["--period", "0.2"], ["--plant", "modbus://127.0.0.1:502"],
+                                  ["--duration", "-5"], ["--plant", "opc.tcp://127.0.0.1:1"]])
 def test_cli_refuses_what_a_line_run_does_not_take(tmp_path, flag):
     with pytest.raises(ConfigError, match=flag[0]):
         _cli(["run", "line-shift", "--clock", "lockstep", *flag, "--out", str(tmp_path)])

@@ -244,6 +244,11 @@ def run_twin(args: argparse.Namespace) -> int:
     from gluedose.simulation import load_scenario
 
     _log_level(args)
+    from gluedose.runtime._line_program import line_target
+
+    line = line_target(args.scenario)
+    if line is not None:  # the line's twin: its tag list over OPC UA
+        return _line_twin(args, line)
     sc = load_scenario(args.scenario)
     if args.no_disturbance:
         sc = sc.override("disturbance", {})
@@ -294,6 +299,22 @@ def run_twin(args: argparse.Namespace) -> int:
     write_json(out / "twin.json", report)
     print(f"wrote {out / 'twin.json'} ({len(twin.log.watchdog_trips)} watchdog trip(s))",
           flush=True)
+    return 0
+
+
+def _line_twin(args: argparse.Namespace, line: Any) -> int:
+    """``gluedose twin LINE``: the line's tag list over OPC UA (the Modbus map is not there)."""
+    from gluedose.runtime._line_twin import serve_line_twin
+
+    if args.modbus:
+        raise ConfigError(f"--modbus: the line twin {line.name} serves OPC UA only (--opcua)")
+    if args.faults:
+        raise ConfigError(f"--faults {args.faults}: a line's faults are its scenario's "
+                          "[[faults]] table")
+    if not args.speed > 0:
+        raise ConfigError(f"--speed must be > 0, got {args.speed!r}")
+    opcua = _host_port(args.opcua, "--opcua") if args.opcua else ("127.0.0.1", 4840)
+    serve_line_twin(line, opcua, speed=args.speed, out=args.out, priority=args.priority)
     return 0
 
 

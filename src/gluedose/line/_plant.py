@@ -163,6 +163,7 @@ class LinePlant:
         if b < 0:
             return None
         s = self.belts[name]
+        b = min(b, s.t.size - 1)  # past the run's end: the last reading stays
         load = float(s.load_meas[b])
         t = self.clock.time(self.g)
         drift = self.station.faults.of_layer("belt-scale-drift", name, t)

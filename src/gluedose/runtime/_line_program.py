@@ -22,6 +22,9 @@ and gaps) and, per layer, line.json's fields (``layers``: ``resin_ratio_error_pc
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import gc
+import logging
 import math
 import sys
 import time
@@ -39,6 +42,10 @@ from gluedose.line._plant import LinePlant, line_clock
 from gluedose.line._program import LineProgram
 from gluedose.line._simulate import choose_lead, line_run
 from gluedose.runtime._historian import Historian
+from gluedose.runtime._line_io import DirectTagLink, OpcuaTagLink, TagLink
+from gluedose.runtime._line_twin import LineTwin, TagLineIO
+from gluedose.runtime._plantio import PlantIOError
+from gluedose.runtime._priority import normal_priority, raise_priority
 from gluedose.runtime._scheduler import (
     CycleTiming,
     FixedRateScheduler,
@@ -49,7 +56,10 @@ from gluedose.runtime._signals import run_until_signal
 
 __all__ = ["LineRunner", "run_line"]
 
+log = logging.getLogger(__name__)
+
 CLOCKS = ("lockstep", "realtime")
+PLANTS = ("in-process", "twin")
 
 
 def _say(text: str) -> None:
@@ -72,24 +82,48 @@ class LineRunner:
     """
 
     def __init__(self, sc: LineScenario, out: str | Path, *, clock: str = "lockstep",
-                 speed: float = 1.0) -> None:
+                 speed: float = 1.0, plant: str = "in-process") -> None:
         if clock not in CLOCKS:
             raise ConfigError(f"--clock must be one of {list(CLOCKS)}, got {clock!r}")
         if not (math.isfinite(speed) and speed > 0):
             raise ConfigError(f"--speed must be a number > 0, got {speed!r}")
+        if plant not in PLANTS and not plant.startswith("opc.tcp://"):
+            raise ConfigError(f"--plant must be twin or opc.tcp://HOST:PORT for a line run, got "
+                              f"{plant!r}")
+        if plant.startswith("opc.tcp://") and clock == "lockstep":
+            raise ConfigError(f"--plant {plant}: --clock lockstep needs the line's own twin "
+                              "(--plant twin)")
         self.sc = sc
         self.out = Path(out)
         self.clock_kind = clock
         self.speed = speed
+        self.where = plant
         self.lead, self.lead_rule, self.mean_delay = choose_lead(sc)
         self.timeline = line_clock(sc)
-        self.plant = LinePlant(sc, self.timeline)
         self.program = LineProgram(sc, self.lead, self.timeline)
+        self.twin: LineTwin | None = None
+        self.link: TagLink | None = None
+        self.plant: LinePlant | None = None
+        self.tag_io: TagLineIO | None = None
+        if plant == "in-process":
+            self.plant = LinePlant(sc, self.timeline)
+        else:  # the tag list: the twin called directly (lockstep) or over OPC UA
+            self.tag_io = TagLineIO(self.program.names)
+            if plant != "twin" or clock == "realtime":
+                if plant == "twin":
+                    self.twin = LineTwin(sc, speed=speed)
+                self.link = OpcuaTagLink(plant if plant != "twin" else None, self.twin,
+                                         timeout=max(0.5, 20 * sc.run.dt / speed))
+            else:
+                self.twin = LineTwin(sc, lockstep=True)
+                self.link = DirectTagLink(self.twin)
+            self.plant = None if self.twin is None else self.twin.plant
         self.historian: Historian | None = None
         self.rows = dict.fromkeys(self.program.names, 0)
         self._alarms_seen = 0
         self.loop_alarms = dict.fromkeys(self.program.names, 0)
         self.program.listeners.append(self._record)
+        self.failed_io = 0
 
     # -- the historian ----------------------------------------------------------------------
     def _record(self, k: int, outs: dict[str, LoopOutput]) -> None:
@@ -128,35 +162,101 @@ class LineRunner:
                     f"station step {sc.run.station_step:g} s, preview lead {self.lead:.2f} s")
         dt = self.timeline.dt
         period = dt if self.clock_kind == "lockstep" else dt / self.speed
-        clk = LockstepClock(lambda t: None) if self.clock_kind == "lockstep" else RealtimeClock()
+        if self.clock_kind == "realtime":
+            clk: Any = RealtimeClock()
+        elif self.twin is not None:
+            clk = LockstepClock(self.twin.advance_to)
+        else:
+            clk = LockstepClock(lambda t: None)
         scheduler = FixedRateScheduler(period, clk)
-        program.start(plant)
+        link, io = self.link, self.tag_io
+        if link is not None and io is not None:
+            await link.start()
+            await self._fetch(io.books_names)
+            program.start(io)
+        else:
+            assert plant is not None
+            program.start(plant)
 
         async def cycle(tm: CycleTiming) -> None:
-            program.cycle(plant, tm.k)
-            plant.advance()
+            await self._period(tm.k)
 
         async def skip(g: int) -> None:  # an overrun: the program still sees this period
-            program.cycle(plant, g)
-            plant.advance()
+            await self._period(g)
 
         if announce:
             _say(f"running {kind} on both loops of {sc.name} ({self.clock_kind}"
                  + (f", speed {self.speed:g}" if self.clock_kind == "realtime" else "")
                  + f"), {self.cycles} periods of {dt:g} s: Ctrl-C to stop")
         wall0, cpu0 = time.monotonic(), time.process_time()
+        gc.collect()
+        gc.freeze()
+        prio = raise_priority("fifo") if self.clock_kind == "realtime" else "normal"
         try:
             await scheduler.run(cycle, skip=skip, cycles=self.cycles, stop=stop)
         finally:
+            normal_priority()
             wall_s, cpu_s = time.monotonic() - wall0, time.process_time() - cpu0
             for name in program.names:
                 h.event(name, self.rows[name] * dt, "mode", "stop: the pump to its safe value")
-                plant.pump(name, program.layers[name].block.config.u_safe)
+                u_safe = program.layers[name].block.config.u_safe
+                if self.plant is not None and link is None:
+                    self.plant.pump(name, u_safe)
+                elif io is not None:
+                    io.pump(name, u_safe)
+            if link is not None and io is not None:
+                with contextlib.suppress(Exception):
+                    await link.send(io.take_writes())
+                await link.stop()
+            if self.twin is not None and scheduler.periods >= self.cycles:
+                # the last period's commands act over its sample: the plant to the run's end
+                self.twin.advance_to(self.cycles * dt)
             h.close()
+        self.priority = prio
         summary = self.summary(scheduler, wall_s, cpu_s)
         summary["wrote"] = [str(out / "history.sqlite"), str(out / "summary.json")]
+        if self.twin is not None:
+            write_json(out / "twin.json", self.twin.report())
+            summary["wrote"].append(str(out / "twin.json"))
         write_json(out / "summary.json", summary)
         return summary
+
+    async def _fetch(self, names: list[str]) -> bool:
+        assert self.link is not None
+        assert self.tag_io is not None
+        try:
+            values = await self.link.fetch(names)
+        except PlantIOError as exc:
+            self.failed_io += 1
+            for n in names:  # nothing read: the program sees no reading
+                self.tag_io.values.pop(n, None)
+            log.debug("read failed: %s", exc)
+            return False
+        self.tag_io.values.update(zip(names, values, strict=True))
+        return True
+
+    async def _period(self, g: int) -> None:
+        """Period ``g``: read what the program needs, run it, write what it commands."""
+        program, link, io = self.program, self.link, self.tag_io
+        if link is None or io is None:
+            assert self.plant is not None
+            program.cycle(self.plant, g)
+            self.plant.advance()
+            return
+        c = self.timeline
+        names = list(io.loop_names)
+        at = c.tick(c.flow_index(g)) if 0 <= c.flow_index(g) < c.n_warm + c.n_shift else None
+        if at is not None and at[1] == 0:
+            names += io.books_names
+        if at is not None and at[1] == c.sub - 1:
+            names += io.station_names
+        await self._fetch(names)
+        program.cycle(io, g)
+        try:
+            await link.send(io.take_writes())
+        except PlantIOError as exc:
+            self.failed_io += 1
+            log.debug("write failed: %s", exc)
 
     def summary(self, scheduler: FixedRateScheduler, wall_s: float, cpu_s: float
                 ) -> dict[str, Any]:
@@ -176,7 +276,9 @@ class LineRunner:
             "skipped_periods": scheduler.stats.skipped,
             "scenario": sc.name,
             "controller": sc.controller_kind,
-            "plant": "twin (the line's physics, in-process)",
+            "plant": self._plant_text(),
+            "failed_io": self.failed_io,
+            "priority": getattr(self, "priority", "normal"),
             "clock": self.clock_kind,
             "period": c.dt,
             "station_period": sc.run.station_step,
@@ -191,7 +293,7 @@ class LineRunner:
                                        for n, d in program.layers.items()},
             "complete": complete,
         }
-        if complete:
+        if complete and plant is not None:
             res = LineResult(scenario=sc, lead=self.lead, lead_rule=self.lead_rule,
                              mean_tracking_delay=self.mean_delay,
                              preview=line_run(sc, plant, program, self.lead), no_preview=None,
@@ -204,9 +306,19 @@ class LineRunner:
             doc["mass_balance_kg"] = self.mass_balance()
         return doc
 
+    def _plant_text(self) -> str:
+        if self.where == "in-process":
+            return "the line's physics, in-process"
+        if self.where == "twin":
+            how = "called directly" if self.clock_kind == "lockstep" else \
+                f"over OPC UA at {self.link.url if self.link else ''}"
+            return f"the line's twin (its tag list, {how})"
+        return f"a line PLC over OPC UA at {self.where}"
+
     def mass_balance(self) -> float:
         """Raw materials drawn − (cases gained + barrels + waste + glue pumped) [kg]: 0 when
         the books close."""
+        assert self.plant is not None
         st = self.plant.station
         phys = st.physics
         c = self.timeline
@@ -237,9 +349,9 @@ class LineRunner:
 
 
 def run_line(sc: LineScenario, out: str | Path, *, clock: str = "lockstep", speed: float = 1.0,
-             announce: bool = False) -> dict[str, Any]:
+             plant: str = "in-process", announce: bool = False) -> dict[str, Any]:
     """Run the line until the shift ends or SIGINT/SIGTERM; return the summary."""
-    runner = LineRunner(sc, out, clock=clock, speed=speed)
+    runner = LineRunner(sc, out, clock=clock, speed=speed, plant=plant)
     return run_until_signal(lambda stop: runner.run(stop, announce=announce))
 
 
@@ -279,9 +391,10 @@ def run_line_cli(args: Any, sc: LineScenario) -> int:
             flag = "--" + name.replace("_", "-")
             raise ConfigError(f"{flag}: not available for a line run ({sc.name} is a line "
                               "scenario: both loops and the station against its twin)")
-    if args.plant not in (None, "twin"):
-        raise ConfigError(f"--plant {args.plant}: a line run drives the line's twin only "
-                          "(--plant twin)")
+    plant = args.plant or "twin"
+    if plant != "twin" and not plant.startswith("opc.tcp://"):
+        raise ConfigError(f"--plant {plant}: a line run drives the line's twin or a line PLC "
+                          "over OPC UA (twin | opc.tcp://HOST:PORT)")
     if args.controller:
         try:
             sc = sc.with_controller(args.controller)
@@ -301,7 +414,7 @@ def run_line_cli(args: Any, sc: LineScenario) -> int:
         except ConfigError as e:
             raise ConfigError(f"--duration {args.duration:g}: {e}") from None
     s = run_line(sc, args.out or "gluedose-run", clock=args.clock or "realtime",
-                 speed=1.0 if args.speed is None else args.speed, announce=True)
+                 speed=1.0 if args.speed is None else args.speed, plant=plant, announce=True)
     print(f"{sc.name}: {sum(s['samples'].values())} samples on {len(s['samples'])} loops, "
           f"{s['overruns']} overruns, CPU {s['cpu_percent'] or 0:.0f} %, historian gaps "
           f"{sum(h['gaps'] for h in s['historian'].values())}")
