@@ -57,10 +57,13 @@ def test_every_period_of_both_loops_is_in_the_historian(both):
     with sqlite3.connect(out / "history.sqlite") as db:
         n = db.execute("select count(*), count(distinct k) from samples where loop = 'core'"
                        ).fetchone()
-        alarms = db.execute("select count(*) from events where loop = 'station' and "
-                            "kind = 'alarm'").fetchone()[0]
+        station = db.execute("select count(*) from events where loop = 'station' and "
+                             "kind = 'station'").fetchone()[0]
+        raised = db.execute("select count(*) from events where loop = 'station' and "
+                            "kind = 'alarm' and text like '% unack %'").fetchone()[0]
     assert n == (flow_periods, flow_periods)
-    assert alarms == len(s["alarms"])
+    assert station == len(s["alarms"])
+    assert raised == sum(s["station_alarms_raised"].values()) >= 1
 
 
 def test_the_station_books_close(both):
@@ -94,3 +97,22 @@ def test_cli_runs_the_first_minute_of_the_shift(tmp_path, capsys):
 def test_cli_refuses_what_a_line_run_does_not_take(tmp_path, flag):
     with pytest.raises(ConfigError, match=flag[0]):
         _cli(["run", "line-shift", "--clock", "lockstep", *flag, "--out", str(tmp_path)])
+
+
+def test_alarms_lists_the_station_alarms_with_durations(both, capsys):
+    _, out, s, _ = both
+    assert _cli(["alarms", str(out / "history.sqlite"), "--json", str(out / "alarms.json")]) == 0
+    rep = json.loads((out / "alarms.json").read_text())
+    tank = rep["alarms"]["station:tank:curing_agent:low"]  # below its low level from the start
+    assert tank["raised"] == 1
+    assert tank["priority"] == "low"
+    assert tank["state_at_end"] == "unack"  # active, nobody acknowledged it
+    assert tank["active_s"] == pytest.approx(rep["t_end_s"] - 60.0, abs=1.0)  # from shift start
+    assert rep["raised"] == sum(s["station_alarms_raised"].values())
+    assert "station:tank:curing_agent:low" in capsys.readouterr().out
+
+
+def test_alarms_refuses_an_unknown_run(both):
+    _, out, _, _ = both
+    with pytest.raises(ConfigError, match="--run 99"):
+        _cli(["alarms", str(out / "history.sqlite"), "--run", "99"])

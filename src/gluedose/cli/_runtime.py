@@ -189,6 +189,19 @@ def add_parser(sub: Any) -> None:
     h.add_argument("--csv", metavar="OUT", help="CSV file to write (default: list the runs)")
     h.set_defaults(func=run_history)
 
+    al = sub.add_parser(
+        "alarms",
+        help="list a run's alarms from its historian: durations and counts per hour",
+        description="The alarms of one run (ISA-18.2 events of the loops and of a line's "
+        "station) from DB (history.sqlite, sqlite:///PATH or postgresql://…): per alarm how "
+        "often it was raised, how long it was active in total and at most, its state at the "
+        "end; then the raises per hour of run time.",
+    )
+    al.add_argument("db", metavar="DB", help="history.sqlite, sqlite:///PATH or postgresql://…")
+    al.add_argument("--run", metavar="N", type=int, help="run number (default: the last)")
+    al.add_argument("--json", metavar="OUT", help="also write the report as JSON here")
+    al.set_defaults(func=run_alarms)
+
 
 def run_run(args: argparse.Namespace) -> int:
     """``gluedose run``: validate everything, then run until the end or a signal."""
@@ -315,6 +328,20 @@ def _line_twin(args: argparse.Namespace, line: Any) -> int:
         raise ConfigError(f"--speed must be > 0, got {args.speed!r}")
     opcua = _host_port(args.opcua, "--opcua") if args.opcua else ("127.0.0.1", 4840)
     serve_line_twin(line, opcua, speed=args.speed, out=args.out, priority=args.priority)
+    return 0
+
+
+def run_alarms(args: argparse.Namespace) -> int:
+    """``gluedose alarms DB``: the run's alarm table."""
+    from pathlib import Path
+
+    from gluedose._io import write_json
+    from gluedose.runtime._alarm_report import alarm_report, markdown_alarms
+
+    rep = alarm_report(args.db, args.run)
+    print(markdown_alarms(rep))
+    if args.json:
+        write_json(Path(args.json), rep)
     return 0
 
 

@@ -41,8 +41,8 @@ class LineIO(Protocol):
     def belt(self, name: str) -> BeltReading | None:
         """The weigher of layer ``name`` now (None: no reading yet)."""
 
-    def flowmeter(self, name: str) -> float:
-        """The flowmeter of layer ``name`` [kg/s]."""
+    def flowmeter(self, name: str) -> float | None:
+        """The flowmeter of layer ``name`` [kg/s] (None: not read)."""
 
     def pump(self, name: str, u: float) -> None:
         """The pump command of layer ``name`` [Hz from 15 Hz]."""
@@ -51,7 +51,8 @@ class LineIO(Protocol):
         """The station's books: resin solids fraction of the case of ``name`` (None: empty)."""
 
     def sensors(self, case: int, t: float, detector_setpoints: Sequence[float]) -> CaseSensors:
-        """The station's sensors of case ``case``, its detectors set as given."""
+        """The station's sensors of case ``case``, its detectors set as given (LookupError:
+        never read; the station step is skipped)."""
 
     @property
     def tank_contents(self) -> np.ndarray:
@@ -240,16 +241,22 @@ class LineProgram:
             io.pump(n, out.cv_applied)
             d.block.finish(out, True)
             outs[n] = out
-            if math.isfinite(q_m):
+            if q_m is not None and math.isfinite(q_m):
                 self._metered[n] += q_m * clock.dt
         if at is not None and at[1] == clock.sub - 1:
             t = at[0] * step
             prog = self.station
-            sensors = [io.sensors(c, t, prog.detector_setpoints(c))
-                       for c in range(len(self.names))]
-            commands, _ = prog.tick(t, step, sensors, io.tank_contents,
-                                    {n: max(v, 0.0) / step for n, v in self._metered.items()})
-            io.station_commands(commands)
+            try:
+                sensors = [io.sensors(c, t, prog.detector_setpoints(c))
+                           for c in range(len(self.names))]
+                tanks = io.tank_contents
+            except LookupError:  # the station's sensors were never read: its commands stay
+                log.warning("t = %.0f s: the station's sensors not read; station step skipped",
+                            t)
+            else:
+                commands, _ = prog.tick(t, step, sensors, tanks,
+                                        {n: max(v, 0.0) / step for n, v in self._metered.items()})
+                io.station_commands(commands)
         for listener in self.listeners:
             listener(k, outs)
         return outs

@@ -225,6 +225,11 @@ class StationProgram:
         """Current sequencer step of ``layer``."""
         return self.states[self.layers.index(layer)].step
 
+    @property
+    def tank_latched(self) -> frozenset[str]:
+        """The tank alarms latched now (``low:<i>``, ``empty:<i>``, i the material index)."""
+        return frozenset(self._tank_latched)
+
     def detector_setpoints(self, case: int) -> tuple[float, ...]:
         """The barrels' level-detector set quantities now (none while the case is idle)."""
         return self.commands[case].setpoints if self.states[case].step is not Step.IDLE \

@@ -38,6 +38,7 @@ from gluedose.blocks import LoopOutput
 from gluedose.errors import ConfigError
 from gluedose.historian import open_reader
 from gluedose.line import LineResult, LineScenario, line_summary
+from gluedose.line._alarms import StationAlarms
 from gluedose.line._plant import LinePlant, line_clock
 from gluedose.line._program import LineProgram
 from gluedose.line._simulate import choose_lead, line_run
@@ -124,6 +125,8 @@ class LineRunner:
         self.loop_alarms = dict.fromkeys(self.program.names, 0)
         self.program.listeners.append(self._record)
         self.failed_io = 0
+        self.station_alarms = StationAlarms(self.program.station)
+        self.raised: dict[str, int] = {}  # ISA-18.2 raises per station alarm
 
     # -- the historian ----------------------------------------------------------------------
     def _record(self, k: int, outs: dict[str, LoopOutput]) -> None:
@@ -140,8 +143,15 @@ class LineRunner:
             self.rows[name] += 1
         alarms = self.program.station.alarms
         for a in alarms[self._alarms_seen:]:
-            h.event("station", t, "alarm", f"{a.kind} at shift time {a.time:g} s: {a.text}")
+            h.event("station", t, "station", f"{a.kind} at shift time {a.time:g} s: {a.text}")
         self._alarms_seen = len(alarms)
+        c = self.timeline
+        at = c.tick(k)
+        if at is not None and at[1] == c.sub - 1:  # a station step ran: its ISA-18.2 alarms
+            for change in self.station_alarms.update(t):
+                h.event("station", t, "alarm", change.text)
+                if change.raised:
+                    self.raised[change.id] = self.raised.get(change.id, 0) + 1
 
     # -- the run ----------------------------------------------------------------------------
     @property
@@ -228,10 +238,10 @@ class LineRunner:
             values = await self.link.fetch(names)
         except PlantIOError as exc:
             self.failed_io += 1
-            for n in names:  # nothing read: the program sees no reading
-                self.tag_io.values.pop(n, None)
+            self.tag_io.failed = set(names)  # no flowmeter, no weigher reading this period
             log.debug("read failed: %s", exc)
             return False
+        self.tag_io.failed = set()
         self.tag_io.values.update(zip(names, values, strict=True))
         return True
 
@@ -289,6 +299,7 @@ class LineRunner:
             "cpu_percent": 100.0 * cpu_s / wall_s if wall_s > 0 else None,
             "historian": self._historian_facts(),
             "loop_alarms": dict(self.loop_alarms),
+            "station_alarms_raised": dict(self.raised),
             "bad_controller_outputs": {n: d.block.bad_outputs
                                        for n, d in program.layers.items()},
             "complete": complete,

@@ -407,6 +407,7 @@ class TagLineIO:
         self.layers = layers
         self.values: dict[str, Any] = {}
         self.writes: dict[str, Any] = {}
+        self.failed: set[str] = set()  # not read this period (the last values stay)
         L = {n: camel(n) for n in layers}
         self.loop_names = [f"{f}{L[n]}.{v}" for n in layers for f, v in (
             ("Belt", "LoadCell"), ("Belt", "EncoderPosition"), ("Belt", "EncoderSpeed"),
@@ -428,15 +429,20 @@ class TagLineIO:
         from gluedose.line._plant import BeltReading
 
         B = f"Belt{camel(name)}"
+        if f"{B}.LoadCell" in self.failed:
+            return None
         v = [self.values.get(f"{B}.{x}", math.nan)
              for x in ("EncoderPosition", "LoadCell", "EncoderSpeed")]
         if not all(isinstance(x, float) and math.isfinite(x) for x in v):
             return None
         return BeltReading(*v)
 
-    def flowmeter(self, name: str) -> float:
-        v = self.values.get(f"Flowmeter{camel(name)}.MassFlow")
-        return float(v) if isinstance(v, int | float) else math.nan
+    def flowmeter(self, name: str) -> float | None:
+        tag = f"Flowmeter{camel(name)}.MassFlow"
+        v = self.values.get(tag)
+        if tag in self.failed or not isinstance(v, int | float):
+            return None
+        return float(v)
 
     def pump(self, name: str, u: float) -> None:
         self.writes[f"Pump{camel(name)}.FrequencyCommand"] = OPERATING_HZ + u
@@ -449,7 +455,7 @@ class TagLineIO:
         from gluedose.line._sequencer import CaseSensors
 
         L = camel(self.layers[case])
-        v = self.values
+        v = self.values  # a KeyError: never read (the program skips this station step)
 
         def each(folder: str, var: str) -> tuple[bool, ...]:
             return tuple(bool(v[f"{folder}{L}{camel(m)}.{var}"]) for m in RAW_MATERIALS)
