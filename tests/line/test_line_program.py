@@ -76,3 +76,26 @@ def test_run_line_is_the_same_drive(scenario):
     run_line(scenario, plant, program)
     _, by_hand, _, _ = _run(scenario)
     np.testing.assert_array_equal(program.layers["core"].u, by_hand.layers["core"].u)
+
+
+def test_a_skipped_period_is_recorded_and_the_pump_kept(scenario):
+    clock = line_clock(scenario)
+    plant, program = LinePlant(scenario, clock), LineProgram(scenario, 5.0, clock)
+    rows = []
+    program.listeners.append(lambda k, outs: rows.append((k, outs["core"])))
+    program.start(plant)
+    g_skip = clock.belt_lead + clock.n_warm + 50
+    for g in range(g_skip + 20):
+        if g == g_skip:
+            program.skip(g)  # the program did not run: the plant moves on regardless
+        else:
+            program.cycle(plant, g)
+        plant.advance()
+    k = clock.flow_index(g_skip)
+    got = dict(rows)
+    assert got[k].pv is None
+    assert got[k].status & 0x0800  # overrun
+    u = program.layers["core"].u
+    assert u[k] == u[k - 1]
+    assert got[k + 1].mode == "auto"
+    assert sorted(got) == list(range(clock.n_warm + 70))  # every period has its row

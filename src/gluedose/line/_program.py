@@ -260,3 +260,28 @@ class LineProgram:
         for listener in self.listeners:
             listener(k, outs)
         return outs
+
+    def skip(self, g: int) -> dict[str, LoopOutput]:
+        """Sample ``g`` skipped by the scheduler (an overrun): nothing read, nothing written.
+
+        Each loop block records the period (pv None, status overrun, output as it was); the
+        weighers miss one reading (the record interpolates over it); a station step due now
+        is not run (the station keeps its commands until the next).
+        """
+        k = self.clock.flow_index(g)
+        if not 0 <= k < self.clock.n_warm + self.clock.n_shift:
+            return {}
+        outs = {}
+        for n, d in self.layers.items():
+            out = d.block.skip()
+            d.setpoint[k] = d.setpoint[k - 1] if k else math.nan
+            d.u[k] = out.cv_applied
+            d.rsf[k] = self.rsf[n]
+            outs[n] = out
+        at = self.clock.tick(k)
+        if at is not None and at[1] == 0:
+            for n in self.names:
+                self.steps[n][at[0]] = int(self.station.step_of(n))
+        for listener in self.listeners:
+            listener(k, outs)
+        return outs

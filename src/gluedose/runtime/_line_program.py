@@ -9,10 +9,18 @@ characteristic, flowmeters, the station hardware with its faults and refills), b
 runs both loops every flow period and the station every ``station_dt``; each period of each loop
 is a historian row (loop = the layer), each station alarm and each loop alarm an event.
 
+The plant (``--plant``): ``twin`` (default), the line's twin
+(:mod:`~gluedose.runtime._line_twin`) reached through its tag list — called directly in
+lockstep, served on a loopback port and reached over OPC UA in realtime (one Read and one Write
+service call per period, the station's variables once per station step) — or
+``opc.tcp://HOST:PORT`` for a line PLC (or a ``gluedose twin LINE`` of its own) serving that tag
+list.
+
 ``--clock lockstep``: one period per cycle as fast as the machine allows; the run is then
 ``gluedose line``'s shift with preview, sample for sample (the same scores, batches and alarms).
-``--clock realtime`` (``--speed X``): the same periods on the wall clock, X times faster; the
-plant is the in-process line physics advanced once per period.
+``--clock realtime`` (``--speed X``): the same periods on the wall clock, X times faster; a
+period the scheduler skips (an overrun) is lost as in ``gluedose run``: its rows say so, the
+twin's plant moves on meanwhile.
 
 DIR/summary.json: the runtime's facts (samples per loop, overruns, lateness, CPU, historian rows
 and gaps) and, per layer, line.json's fields (``layers``: ``resin_ratio_error_pct``,
@@ -191,8 +199,11 @@ class LineRunner:
         async def cycle(tm: CycleTiming) -> None:
             await self._period(tm.k)
 
-        async def skip(g: int) -> None:  # an overrun: the program still sees this period
-            await self._period(g)
+        async def skip(g: int) -> None:
+            if self.plant is not None and link is None:  # the plant moves with the program
+                await self._period(g)
+            else:  # the twin moves by itself: the period is lost, its row says so
+                program.skip(g)
 
         if announce:
             _say(f"running {kind} on both loops of {sc.name} ({self.clock_kind}"
