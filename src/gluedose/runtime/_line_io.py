@@ -9,14 +9,72 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import multiprocessing
+import os
+import signal
+import time
+from pathlib import Path
 from typing import Any, Protocol
 
 from gluedose.errors import ConfigError, MissingDependency
-from gluedose.runtime._line_twin import LineTwin, LineTwinServer
+from gluedose.line import LineScenario
+from gluedose.runtime._line_twin import LineTwin, LineTwinServer, serve_line_twin
 from gluedose.runtime._plantio import PlantIOError, bounded
 from gluedose.runtime._twin_server import EmbeddedTwin, free_port
 
-__all__ = ["DirectTagLink", "OpcuaTagLink", "TagLink"]
+__all__ = ["DirectTagLink", "LineTwinProcess", "OpcuaTagLink", "TagLink"]
+
+STARTUP_S = 120.0  #: [s] bound of the twin process's start (imports, the plant, the server)
+
+
+def _twin_main(sc: LineScenario, port: int, speed: float, out: str, ready: Any) -> None:
+    """The twin process: a session of its own (Ctrl-C reaches the runtime, which stops it)."""
+    os.setsid()
+    serve_line_twin(sc, ("127.0.0.1", port), speed=speed, out=out, priority="fifo",
+                    ready=ready.set)
+
+
+class LineTwinProcess:
+    """The line's twin in a child process of its own, as a PLC is a machine of its own.
+
+    No interpreter lock or garbage collector in common with the runtime; stopped by its own pid
+    (SIGTERM: it writes twin.json and its plant record into ``out``; SIGKILL after a bound).
+    """
+
+    def __init__(self, sc: LineScenario, *, speed: float, out: str | Path) -> None:
+        self.port = free_port()
+        self.url = f"opc.tcp://127.0.0.1:{self.port}/"
+        self.out = Path(out)
+        ctx = multiprocessing.get_context("spawn")
+        self._ready = ctx.Event()
+        self.proc = ctx.Process(target=_twin_main, name="gluedose-line-twin",
+                                args=(sc, self.port, speed, str(self.out), self._ready))
+
+    def start(self) -> None:
+        """Start the child; return once it serves (ConfigError if it dies or takes too long)."""
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.proc.start()
+        end = time.monotonic() + STARTUP_S
+        while not self._ready.wait(0.1):
+            if not self.proc.is_alive():
+                raise ConfigError(f"the line twin exited with status {self.proc.exitcode} "
+                                  "before it served")
+            if time.monotonic() > end:
+                self.stop()
+                raise ConfigError(f"the line twin did not serve within {STARTUP_S:g} s")
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """SIGTERM, then SIGKILL after ``timeout`` seconds (by its own pid)."""
+        p = self.proc
+        if p.pid is None or not p.is_alive():
+            return
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(p.pid, signal.SIGTERM)
+        p.join(timeout)
+        if p.is_alive():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(p.pid, signal.SIGKILL)
+            p.join(5.0)
 
 
 class TagLink(Protocol):
@@ -74,11 +132,15 @@ class OpcuaTagLink:
         Bound of each call [s].
     """
 
-    def __init__(self, url: str | None, twin: LineTwin | None, *, timeout: float) -> None:
-        if url is None and twin is None:
+    def __init__(self, url: str | None, twin: LineTwin | None, *, timeout: float,
+                 process: LineTwinProcess | None = None, layers: list[str] | None = None
+                 ) -> None:
+        if url is None and twin is None and process is None:
             raise ConfigError("a line run over OPC UA needs a URL or the twin")
-        self.url = url or ""
+        self.url = url or (process.url if process is not None else "")
         self.twin = twin
+        self.process = process
+        self.layers = layers or (twin.layers if twin is not None else ["surface", "core"])
         self.timeout = timeout
         self._embedded: EmbeddedTwin | None = None
         self._client: Any = None
@@ -95,7 +157,9 @@ class OpcuaTagLink:
             raise MissingDependency("asyncua is missing: pip install gluedose") from e
         ua: Any = _ua
         self._ua = ua
-        if self.twin is not None:
+        if self.process is not None:
+            await asyncio.get_running_loop().run_in_executor(None, self.process.start)
+        elif self.twin is not None:
             server = LineTwinServer(self.twin, ("127.0.0.1", free_port()))
             self._embedded = EmbeddedTwin(server)  # type: ignore[arg-type]  # same interface
             await asyncio.get_running_loop().run_in_executor(None, self._embedded.start)
@@ -109,7 +173,7 @@ class OpcuaTagLink:
         self._client = client
         from gluedose.runtime._line_twin import line_tags
 
-        tags = line_tags(self.twin.layers if self.twin is not None else ["surface", "core"])
+        tags = line_tags(self.layers)
         vt = {"Double": ua.VariantType.Double, "Boolean": ua.VariantType.Boolean}
         for tag in tags:
             self._nodes[tag.name] = client.get_node(tag.node)
@@ -152,3 +216,5 @@ class OpcuaTagLink:
         if self._embedded is not None:
             await asyncio.get_running_loop().run_in_executor(None, self._embedded.stop)
             self._embedded = None
+        if self.process is not None:
+            await asyncio.get_running_loop().run_in_executor(None, self.process.stop)

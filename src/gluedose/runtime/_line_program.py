@@ -51,8 +51,8 @@ from gluedose.line._plant import LinePlant, line_clock
 from gluedose.line._program import LineProgram
 from gluedose.line._simulate import choose_lead, line_run
 from gluedose.runtime._historian import Historian
-from gluedose.runtime._line_io import DirectTagLink, OpcuaTagLink, TagLink
-from gluedose.runtime._line_twin import LineTwin, TagLineIO
+from gluedose.runtime._line_io import DirectTagLink, LineTwinProcess, OpcuaTagLink, TagLink
+from gluedose.runtime._line_twin import PLANT_RECORD, LineTwin, TagLineIO, load_plant_record
 from gluedose.runtime._plantio import PlantIOError
 from gluedose.runtime._priority import normal_priority, raise_priority
 from gluedose.runtime._scheduler import (
@@ -68,7 +68,7 @@ __all__ = ["LineRunner", "run_line"]
 log = logging.getLogger(__name__)
 
 CLOCKS = ("lockstep", "realtime")
-PLANTS = ("in-process", "twin")
+PLANTS = ("in-process", "twin", "twin-thread")
 
 
 def _say(text: str) -> None:
@@ -111,6 +111,7 @@ class LineRunner:
         self.timeline = line_clock(sc)
         self.program = LineProgram(sc, self.lead, self.timeline)
         self.twin: LineTwin | None = None
+        self.process: LineTwinProcess | None = None
         self.link: TagLink | None = None
         self.plant: LinePlant | None = None
         self.tag_io: TagLineIO | None = None
@@ -118,11 +119,17 @@ class LineRunner:
             self.plant = LinePlant(sc, self.timeline)
         else:  # the tag list: the twin called directly (lockstep) or over OPC UA
             self.tag_io = TagLineIO(self.program.names)
-            if plant != "twin" or clock == "realtime":
-                if plant == "twin":
-                    self.twin = LineTwin(sc, speed=speed)
-                self.link = OpcuaTagLink(plant if plant != "twin" else None, self.twin,
-                                         timeout=max(0.5, 20 * sc.run.dt / speed))
+            timeout = max(0.5, 20 * sc.run.dt / speed)
+            if plant == "twin" and clock == "realtime":  # the twin in a process of its own
+                self.process = LineTwinProcess(sc, speed=speed, out=self.out)
+                self.link = OpcuaTagLink(None, None, timeout=timeout, process=self.process,
+                                         layers=self.program.names)
+            elif plant == "twin-thread" and clock == "realtime":
+                self.twin = LineTwin(sc, speed=speed)
+                self.link = OpcuaTagLink(None, self.twin, timeout=timeout)
+            elif plant.startswith("opc.tcp://"):
+                self.link = OpcuaTagLink(plant, None, timeout=timeout,
+                                         layers=self.program.names)
             else:
                 self.twin = LineTwin(sc, lockstep=True)
                 self.link = DirectTagLink(self.twin)
@@ -232,13 +239,17 @@ class LineRunner:
             if self.twin is not None and scheduler.periods >= self.cycles:
                 # the last period's commands act over its sample: the plant to the run's end
                 self.twin.advance_to(self.cycles * dt)
+            if self.process is not None and (self.out / PLANT_RECORD).exists():
+                self.plant = load_plant_record(sc, self.out / PLANT_RECORD)
             h.close()
         self.priority = prio
         summary = self.summary(scheduler, wall_s, cpu_s)
         summary["wrote"] = [str(out / "history.sqlite"), str(out / "summary.json")]
         if self.twin is not None:
             write_json(out / "twin.json", self.twin.report())
-            summary["wrote"].append(str(out / "twin.json"))
+        for extra in ("twin.json", PLANT_RECORD):
+            if (out / extra).exists():
+                summary["wrote"].append(str(out / extra))
         write_json(out / "summary.json", summary)
         return summary
 
@@ -331,9 +342,10 @@ class LineRunner:
     def _plant_text(self) -> str:
         if self.where == "in-process":
             return "the line's physics, in-process"
-        if self.where == "twin":
+        if self.where.startswith("twin"):
             how = "called directly" if self.clock_kind == "lockstep" else \
-                f"over OPC UA at {self.link.url if self.link else ''}"
+                f"over OPC UA at {self.link.url if self.link else ''}, " + (
+                    "a process of its own" if self.process is not None else "a thread")
             return f"the line's twin (its tag list, {how})"
         return f"a line PLC over OPC UA at {self.where}"
 

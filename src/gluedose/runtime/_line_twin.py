@@ -484,8 +484,10 @@ class TagLineIO:
 
 
 def serve_line_twin(sc: LineScenario, opcua: tuple[str, int], *, speed: float, out: Any,
-                    priority: str = "normal") -> dict[str, Any]:
-    """``gluedose twin LINE``: serve until SIGINT/SIGTERM, then write DIR/twin.json."""
+                    priority: str = "normal", ready: Callable[[], None] | None = None
+                    ) -> dict[str, Any]:
+    """``gluedose twin LINE``: serve until SIGINT/SIGTERM, then write DIR/twin.json and the
+    plant's record (:data:`PLANT_RECORD`); ``ready()`` is called once it serves."""
     from gluedose._io import prepare_out_dir, write_json
     from gluedose.runtime._priority import raise_priority
     from gluedose.runtime._signals import run_until_signal
@@ -502,10 +504,13 @@ def serve_line_twin(sc: LineScenario, opcua: tuple[str, int], *, speed: float, o
             raise ConfigError(f"cannot serve {server.opcua_url}: {exc.strerror or exc}") \
                 from None
         prio = raise_priority(priority)
-        print(f"gluedose twin {sc.name}: the line's tag list ({len(twin.tags)} variables in "
-              f"{len({t.folder for t in twin.tags})} device folders) on {server.opcua_url} "
+        print(f"gluedose twin {sc.name}: serving the line's tag list ({len(twin.tags)} "
+              f"variables in {len({t.folder for t in twin.tags})} device folders) on "
+              f"{server.opcua_url} "
               f"(speed {speed:g}, priority {prio}; plant time starts at the first request, no "
               "watchdog); Ctrl-C to stop", flush=True)
+        if ready is not None:
+            ready()
         try:
             await stop.wait()
         finally:
@@ -515,7 +520,55 @@ def serve_line_twin(sc: LineScenario, opcua: tuple[str, int], *, speed: float, o
     run_until_signal(main)
     report = twin.report()
     report["wall_s"] = time.monotonic() - t0
-    path = prepare_out_dir(out) / "twin.json"
-    write_json(path, report)
-    print(f"wrote {path}", flush=True)
+    folder = prepare_out_dir(out)
+    write_json(folder / "twin.json", report)
+    save_plant_record(twin.plant, folder / PLANT_RECORD)
+    print(f"wrote {folder / 'twin.json'}, {folder / PLANT_RECORD}", flush=True)
     return report
+
+
+#: What the line twin leaves for scoring a run against it (the true flows, the station's books)
+PLANT_RECORD = "line-plant.npz"
+
+
+def save_plant_record(plant: LinePlant, path: Any) -> None:
+    """The plant's true signals and books (what :func:`load_plant_record` restores)."""
+    import numpy as np
+
+    arrays: dict[str, Any] = {"g": np.array([plant.g])}
+    for n in plant.names:
+        arrays[f"flow_{n}"] = plant.flow[n]
+        arrays[f"flow_meas_{n}"] = plant.flow_meas[n]
+        arrays[f"levels_{n}"] = plant.levels[n]
+        arrays[f"dry_{n}"] = np.array([plant.case_dry_s[n]])
+    arrays["tanks"] = plant.tanks
+    ph = plant.station.physics
+    for f in ("tanks", "barrels", "case", "throttle_open", "waste", "drawn_from_tanks"):
+        arrays[f"physics_{f}"] = getattr(ph, f)
+    arrays["refilled"] = plant.station.refilled_kg
+    arrays["drained"] = plant.station.drained_kg
+    with open(path, "wb") as fh:
+        np.savez(fh, **arrays)
+
+
+def load_plant_record(sc: LineScenario, path: Any) -> LinePlant:
+    """A :class:`LinePlant` of ``sc`` holding what the twin recorded at ``path``."""
+    import numpy as np
+
+    from gluedose.line._physics import StationPhysics
+
+    plant = LinePlant(sc)
+    with np.load(path) as z:
+        plant.g = int(z["g"][0])
+        for n in plant.names:
+            plant.flow[n] = z[f"flow_{n}"]
+            plant.flow_meas[n] = z[f"flow_meas_{n}"]
+            plant.levels[n] = z[f"levels_{n}"]
+            plant.case_dry_s[n] = float(z[f"dry_{n}"][0])
+        plant.tanks = z["tanks"]
+        plant.station.physics = StationPhysics(**{
+            f: z[f"physics_{f}"] for f in ("tanks", "barrels", "case", "throttle_open",
+                                            "waste", "drawn_from_tanks")})
+        plant.station.refilled_kg = z["refilled"]
+        plant.station.drained_kg = z["drained"]
+    return plant
