@@ -92,7 +92,7 @@ def test_cli_runs_the_first_minute_of_the_shift(tmp_path, capsys):
     assert "historian gaps 0" in out
 
 
-@pytest.mark.parametrize("flag", [["--period", "0.2"], ["--plant", "modbus://127.0.0.1:502"],
+@pytest.mark.parametrize("flag", [["--period", "0.2"], ["--plant", "s7://127.0.0.1:102"],
                                   ["--duration", "-5"], ["--plant", "opc.tcp://127.0.0.1:1"]])
 def test_cli_refuses_what_a_line_run_does_not_take(tmp_path, flag):
     with pytest.raises(ConfigError, match=flag[0]):

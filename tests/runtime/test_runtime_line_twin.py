@@ -108,3 +108,62 @@ def test_the_builtin_line_is_a_twin_target():
 
     assert line_target("line-shift").name == load_line_scenario("line-shift").name
     assert line_target("plant-scale-noise") is None
+
+
+def _modbus(twin):
+    from gluedose.runtime._line_modbus import LineModbusServer
+
+    port = free_port()
+    emb = EmbeddedTwin(LineModbusServer(twin, ("127.0.0.1", port)))
+    emb.start()
+    return emb, port
+
+
+def test_the_modbus_map_serves_the_tag_list():
+    from gluedose.runtime._line_modbus import ModbusTagLink, modbus_map
+
+    twin = LineTwin(short(), lockstep=True)  # still: what the wire shows is the twin's now
+    twin.advance_to(40.0)
+    emb, port = _modbus(twin)
+    try:
+        link = ModbusTagLink("127.0.0.1", port, twin.layers, timeout=2.0)
+        io = TagLineIO(twin.layers)
+        names = io.loop_names + io.station_names
+
+        async def probe():
+            await link.start()
+            try:
+                got = await link.fetch(names)
+                await link.send({"PumpCore.FrequencyCommand": 25.0,
+                                 "ThrottleValveCoreWater.Open": True})
+                return got, await link.fetch(["PumpCore.Frequency",
+                                              "ThrottleValveCoreWater.Open"])
+            finally:
+                await link.stop()
+
+        got, after = asyncio.run(probe())
+    finally:
+        emb.stop()
+    want = twin.read(names)
+    for n, a, b in zip(names, got, want, strict=True):
+        assert a == pytest.approx(b, rel=1e-6, abs=1e-6, nan_ok=True), n  # float32
+    assert after == [pytest.approx(25.0), True]
+    m = modbus_map(twin.tags)
+    assert len(set(m.values())) == len(m)
+    assert m["BeltSurface.LoadCell"] == 0  # a period's reads first
+
+
+def test_a_realtime_line_run_over_modbus(tmp_path):
+    sc = short()
+    twin = LineTwin(sc, speed=20.0)
+    emb, port = _modbus(twin)
+    try:
+        s = run_line(sc, tmp_path, clock="realtime", speed=20.0,
+                     plant=f"modbus://127.0.0.1:{port}")
+    finally:
+        emb.stop()
+    assert s["complete"]
+    assert s["historian"]["core"]["gaps"] == 0
+    assert "layers" not in s  # a PLC of its own: the run cannot see the true flows
+    assert twin.writes > 40
+    assert sum(twin.plant.flow["core"][: twin.plant.clock.n_warm]) > 0

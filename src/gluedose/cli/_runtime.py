@@ -316,18 +316,20 @@ def run_twin(args: argparse.Namespace) -> int:
 
 
 def _line_twin(args: argparse.Namespace, line: Any) -> int:
-    """``gluedose twin LINE``: the line's tag list over OPC UA (the Modbus map is not there)."""
+    """``gluedose twin LINE``: the line's tag list over OPC UA and/or its Modbus map."""
     from gluedose.runtime._line_twin import serve_line_twin
 
-    if args.modbus:
-        raise ConfigError(f"--modbus: the line twin {line.name} serves OPC UA only (--opcua)")
     if args.faults:
         raise ConfigError(f"--faults {args.faults}: a line's faults are its scenario's "
                           "[[faults]] table")
     if not args.speed > 0:
         raise ConfigError(f"--speed must be > 0, got {args.speed!r}")
-    opcua = _host_port(args.opcua, "--opcua") if args.opcua else ("127.0.0.1", 4840)
-    serve_line_twin(line, opcua, speed=args.speed, out=args.out, priority=args.priority)
+    opcua = _host_port(args.opcua, "--opcua") if args.opcua else None
+    modbus = _host_port(args.modbus, "--modbus") if args.modbus else None
+    if opcua is None and modbus is None:
+        opcua = ("127.0.0.1", 4840)
+    serve_line_twin(line, opcua, speed=args.speed, out=args.out, priority=args.priority,
+                    modbus=modbus)
     return 0
 
 

@@ -52,6 +52,7 @@ from gluedose.line._program import LineProgram
 from gluedose.line._simulate import choose_lead, line_run
 from gluedose.runtime._historian import Historian
 from gluedose.runtime._line_io import DirectTagLink, LineTwinProcess, OpcuaTagLink, TagLink
+from gluedose.runtime._line_modbus import ModbusTagLink
 from gluedose.runtime._line_twin import PLANT_RECORD, LineTwin, TagLineIO, load_plant_record
 from gluedose.runtime._plantio import PlantIOError
 from gluedose.runtime._priority import normal_priority, raise_priority
@@ -96,10 +97,10 @@ class LineRunner:
             raise ConfigError(f"--clock must be one of {list(CLOCKS)}, got {clock!r}")
         if not (math.isfinite(speed) and speed > 0):
             raise ConfigError(f"--speed must be a number > 0, got {speed!r}")
-        if plant not in PLANTS and not plant.startswith("opc.tcp://"):
-            raise ConfigError(f"--plant must be twin or opc.tcp://HOST:PORT for a line run, got "
-                              f"{plant!r}")
-        if plant.startswith("opc.tcp://") and clock == "lockstep":
+        if plant not in PLANTS and not plant.startswith(("opc.tcp://", "modbus://")):
+            raise ConfigError(f"--plant must be twin, opc.tcp://HOST:PORT or modbus://HOST:PORT "
+                              f"for a line run, got {plant!r}")
+        if plant.startswith(("opc.tcp://", "modbus://")) and clock == "lockstep":
             raise ConfigError(f"--plant {plant}: --clock lockstep needs the line's own twin "
                               "(--plant twin)")
         self.sc = sc
@@ -130,6 +131,11 @@ class LineRunner:
             elif plant.startswith("opc.tcp://"):
                 self.link = OpcuaTagLink(plant, None, timeout=timeout,
                                          layers=self.program.names)
+            elif plant.startswith("modbus://"):
+                from gluedose.runtime._adapters import parse_plant
+
+                _, host, port = parse_plant(plant)
+                self.link = ModbusTagLink(host, port, self.program.names, timeout=timeout)
             else:
                 self.twin = LineTwin(sc, lockstep=True)
                 self.link = DirectTagLink(self.twin)
@@ -347,7 +353,7 @@ class LineRunner:
                 f"over OPC UA at {self.link.url if self.link else ''}, " + (
                     "a process of its own" if self.process is not None else "a thread")
             return f"the line's twin (its tag list, {how})"
-        return f"a line PLC over OPC UA at {self.where}"
+        return f"a line PLC at {self.where}"
 
     def mass_balance(self) -> float:
         """Raw materials drawn − (cases gained + barrels + waste + glue pumped) [kg]: 0 when
@@ -426,9 +432,9 @@ def run_line_cli(args: Any, sc: LineScenario) -> int:
             raise ConfigError(f"{flag}: not available for a line run ({sc.name} is a line "
                               "scenario: both loops and the station against its twin)")
     plant = args.plant or "twin"
-    if plant != "twin" and not plant.startswith("opc.tcp://"):
+    if plant != "twin" and not plant.startswith(("opc.tcp://", "modbus://")):
         raise ConfigError(f"--plant {plant}: a line run drives the line's twin or a line PLC "
-                          "over OPC UA (twin | opc.tcp://HOST:PORT)")
+                          "(twin | opc.tcp://HOST:PORT | modbus://HOST:PORT)")
     if args.controller:
         try:
             sc = sc.with_controller(args.controller)

@@ -483,30 +483,40 @@ class TagLineIO:
                 self.writes[f"WasteValve{L}{M}.Open"] = bool(cmd.waste_open[i])
 
 
-def serve_line_twin(sc: LineScenario, opcua: tuple[str, int], *, speed: float, out: Any,
-                    priority: str = "normal", ready: Callable[[], None] | None = None
-                    ) -> dict[str, Any]:
+def serve_line_twin(sc: LineScenario, opcua: tuple[str, int] | None, *, speed: float,
+                    out: Any, priority: str = "normal", ready: Callable[[], None] | None = None,
+                    modbus: tuple[str, int] | None = None) -> dict[str, Any]:
     """``gluedose twin LINE``: serve until SIGINT/SIGTERM, then write DIR/twin.json and the
     plant's record (:data:`PLANT_RECORD`); ``ready()`` is called once it serves."""
     from gluedose._io import prepare_out_dir, write_json
+    from gluedose.runtime._line_modbus import LineModbusServer
     from gluedose.runtime._priority import raise_priority
     from gluedose.runtime._signals import run_until_signal
 
     twin = LineTwin(sc, speed=speed)
-    server = LineTwinServer(twin, opcua)
+    servers: list[Any] = []
+    where = []
+    if opcua is not None:
+        servers.append(LineTwinServer(twin, opcua))
+        where.append(servers[-1].opcua_url)
+    if modbus is not None:
+        servers.append(LineModbusServer(twin, modbus))
+        where.append(f"modbus://{modbus[0]}:{modbus[1]}")
 
     async def main(stop: asyncio.Event) -> None:
         try:
-            await server.start()
+            for srv in servers:
+                await srv.start()
         except OSError as exc:
-            with contextlib.suppress(Exception):
-                await asyncio.wait_for(server.stop(), 5.0)
-            raise ConfigError(f"cannot serve {server.opcua_url}: {exc.strerror or exc}") \
+            for srv in servers:
+                with contextlib.suppress(Exception):
+                    await asyncio.wait_for(srv.stop(), 5.0)
+            raise ConfigError(f"cannot serve {' '.join(where)}: {exc.strerror or exc}") \
                 from None
         prio = raise_priority(priority)
         print(f"gluedose twin {sc.name}: serving the line's tag list ({len(twin.tags)} "
               f"variables in {len({t.folder for t in twin.tags})} device folders) on "
-              f"{server.opcua_url} "
+              f"{' and '.join(where)} "
               f"(speed {speed:g}, priority {prio}; plant time starts at the first request, no "
               "watchdog); Ctrl-C to stop", flush=True)
         if ready is not None:
@@ -514,11 +524,16 @@ def serve_line_twin(sc: LineScenario, opcua: tuple[str, int], *, speed: float, o
         try:
             await stop.wait()
         finally:
-            await server.stop()
+            for srv in servers:
+                await srv.stop()
 
     t0 = time.monotonic()
     run_until_signal(main)
     report = twin.report()
+    if modbus is not None:
+        from gluedose.runtime._line_modbus import modbus_map
+
+        report["modbus_map"] = modbus_map(twin.tags)
     report["wall_s"] = time.monotonic() - t0
     folder = prepare_out_dir(out)
     write_json(folder / "twin.json", report)
