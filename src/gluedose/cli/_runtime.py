@@ -88,6 +88,9 @@ def add_parser(sub: Any) -> None:
     r.add_argument("--insecure", action="store_true", default=None,
                    help="--serve also without security (None endpoint, anonymous viewers): "
                    "loopback addresses only")
+    r.add_argument("--recipes", metavar="DIR",
+                   help="a line run: recipe files (TOML, [layers.<layer>] resin_ratio_pct "
+                   "and/or glue) dropped here while it runs are validated and switched")
     r.add_argument("--out", metavar="DIR", help="output folder (default gluedose-run)")
     r.add_argument("--log-level", default="warning", metavar="LEVEL",
                    help="debug, info, warning (default), error")
@@ -213,6 +216,9 @@ def run_run(args: argparse.Namespace) -> int:
     line = line_target(args.target)
     if line is not None:  # a line scenario: both loops and the station against its twin
         return run_line_cli(args, line)
+    if args.recipes:
+        raise ConfigError(f"--recipes {args.recipes}: only for a line scenario (a recipe "
+                          "is the mixing station's)")
     s = build_settings(args.target, plant=args.plant, controller=args.controller,
                        period=args.period, duration=args.duration, clock=args.clock,
                        speed=args.speed, faults=args.faults, out=args.out,

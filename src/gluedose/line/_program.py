@@ -25,6 +25,7 @@ from gluedose.blocks import LoopBlock, LoopConfig, LoopOutput, Reading
 from gluedose.controllers import Controller, accepts_preview, make_controller
 from gluedose.line._dosing import U_MAX, U_MIN, WeigherRecord
 from gluedose.line._plant import BeltReading, LineClock
+from gluedose.line._recipe import GlueRecipe
 from gluedose.line._scenario import LayerConfig, LineScenario
 from gluedose.line._sequencer import CaseCommands, CaseSensors
 from gluedose.line._station import StationProgram
@@ -260,6 +261,27 @@ class LineProgram:
         for listener in self.listeners:
             listener(k, outs)
         return outs
+
+    def switch_recipe(self, k: int, layer: str, resin_ratio_pct: float | None,
+                      glue: GlueRecipe | None) -> float | None:
+        """A recipe switched at flow sample k; returns when the new ratio reaches the blender.
+
+        ``glue``: for the batches started from now on. ``resin_ratio_pct``: for the particles
+        weighed from now on, so at the blender one transport delay later (the belt's length
+        at the encoder's speed now); the preview sees it coming as it sees a planned change.
+        """
+        if glue is not None:
+            self.station.set_recipe(layer, glue)
+        if resin_ratio_pct is None:
+            return None
+        d = self.layers[layer]
+        ly = self.sc.layer(layer)
+        speed = d.record.speed if d.record.speed > 0 else ly.belt.speed
+        t_now = (k - self.clock.n_warm) * self.clock.dt
+        t_eff = t_now + ly.belt.transport_distance / speed
+        d.changes = sorted([*d.changes, (t_eff, resin_ratio_pct)], key=lambda c: c[0])
+        d.ratio_sp[k:] = ratio_schedule(d.changes, d.t[k:] + d.shift)
+        return t_eff
 
     def skip(self, g: int) -> dict[str, LoopOutput]:
         """Sample ``g`` skipped by the scheduler (an overrun): nothing read, nothing written.

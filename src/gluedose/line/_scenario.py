@@ -640,3 +640,41 @@ def load_line_scenario(spec: str | Path) -> LineScenario:
     """
     doc, source = read_document(spec, "line")
     return parse_line_scenario(doc, source)
+
+
+def parse_recipe(doc: Mapping[str, Any], sc: LineScenario, source: str) -> list[RecipeChange]:
+    """A recipe loaded while the line runs: ``[layers.<layer>]`` with ``resin_ratio_pct``
+    and/or a ``glue`` table, the keys of a scenario's layer, validated against ``sc`` (a glue
+    with resin solids, a batch that fits the barrels).
+
+    Returns one :class:`RecipeChange` per layer (``time`` 0: the caller sets when).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file, the key and the value.
+    """
+    top = TableReader(dict(doc), source)
+    lyt = top.table("layers")
+    top.done(("layers",))
+    names = [ly.name for ly in sc.layers]
+    unknown = sorted(set(lyt.data) - set(names))
+    if unknown or not lyt.data:
+        raise ConfigError(f"{source}: [layers]: give some of this line's layers {names}"
+                          + (f", not {unknown}" if unknown else ""))
+    out = []
+    for name in names:
+        if name not in lyt.data:
+            continue
+        t = lyt.table(name)
+        ratio = t.number("resin_ratio_pct")
+        glue = _glue(t, "glue") if t.has("glue") else None
+        t.done(("resin_ratio_pct", "glue"))
+        ch = _build(RecipeChange, t, time=0.0, layer=name, resin_ratio_pct=ratio, glue=glue)
+        if glue is not None:
+            try:
+                sc._check_recipe(f"[layers.{name}.glue]", glue, sc.layer(name))
+            except ConfigError as e:
+                raise ConfigError(f"{source}: {e}") from None
+        out.append(ch)
+    return out

@@ -32,10 +32,12 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
+import json
 import logging
 import math
 import sys
 import time
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +51,7 @@ from gluedose.line import LineResult, LineScenario, line_summary
 from gluedose.line._alarms import StationAlarms
 from gluedose.line._plant import LinePlant, line_clock
 from gluedose.line._program import LineProgram
+from gluedose.line._scenario import parse_recipe
 from gluedose.line._simulate import choose_lead, line_run
 from gluedose.runtime._historian import Historian
 from gluedose.runtime._line_io import DirectTagLink, LineTwinProcess, OpcuaTagLink, TagLink
@@ -92,7 +95,8 @@ class LineRunner:
     """
 
     def __init__(self, sc: LineScenario, out: str | Path, *, clock: str = "lockstep",
-                 speed: float = 1.0, plant: str = "in-process") -> None:
+                 speed: float = 1.0, plant: str = "in-process",
+                 recipes: str | Path | None = None) -> None:
         if clock not in CLOCKS:
             raise ConfigError(f"--clock must be one of {list(CLOCKS)}, got {clock!r}")
         if not (math.isfinite(speed) and speed > 0):
@@ -147,6 +151,11 @@ class LineRunner:
         self.program.listeners.append(self._record)
         self.failed_io = 0
         self.station_alarms = StationAlarms(self.program.station)
+        self.recipes = None if recipes is None else Path(recipes)
+        if self.recipes is not None and not self.recipes.is_dir():
+            raise ConfigError(f"--recipes {recipes}: no such folder")
+        self._recipe_seen: set[str] = set()
+        self.recipe_switches: list[dict[str, Any]] = []
         self.raised: dict[str, int] = {}  # ISA-18.2 raises per station alarm
 
     # -- the historian ----------------------------------------------------------------------
@@ -273,9 +282,54 @@ class LineRunner:
         self.tag_io.values.update(zip(names, values, strict=True))
         return True
 
+    def _poll_recipes(self, k: int) -> None:
+        """New recipe files in the recipes folder: each validated, switched or refused."""
+        assert self.recipes is not None
+        h = self.historian
+        t = k * self.timeline.dt
+        for path in sorted(self.recipes.glob("*.toml")):
+            if path.name in self._recipe_seen:
+                continue
+            self._recipe_seen.add(path.name)
+            try:
+                doc = tomllib.loads(path.read_text(encoding="utf-8"))
+                changes = parse_recipe(doc, self.sc, str(path))
+            except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, ConfigError) as exc:
+                text = f"recipe {path.name} refused, the running recipe kept: {exc}"
+                log.warning(text)
+                if h is not None:
+                    h.event("station", t, "recipe", text)
+                    h.audit("operator", "operator", str(self.recipes), f"recipe {path.name}",
+                            None, None, f"refused: {exc}")
+                self.recipe_switches.append({"file": path.name, "t": t, "refused": str(exc)})
+                continue
+            for ch in changes:
+                d = self.program.layers[ch.layer]
+                old = {"resin_ratio_pct": d.ratio_sp[k] if k < d.ratio_sp.size else None,
+                       "glue": self.program.station.recipes[ch.layer].as_dict()}
+                t_eff = self.program.switch_recipe(k, ch.layer, ch.resin_ratio_pct, ch.glue)
+                new = {"resin_ratio_pct": ch.resin_ratio_pct,
+                       "glue": None if ch.glue is None else ch.glue.as_dict()}
+                when = "" if t_eff is None else \
+                    f", the ratio at the blender from shift time {t_eff:.1f} s"
+                text = (f"recipe {path.name} switched on {ch.layer}: {new}{when}; glue for the "
+                        "batches started from now on")
+                log.info(text)
+                if h is not None:
+                    h.event(ch.layer, t, "recipe", text)
+                    h.audit("operator", "operator", str(self.recipes), f"recipe {ch.layer}",
+                            json.dumps(old), json.dumps(new), "applied")
+                self.recipe_switches.append({"file": path.name, "t": t, "layer": ch.layer,
+                                             **new, "ratio_at_blender_from": t_eff})
+
     async def _period(self, g: int) -> None:
         """Period ``g``: read what the program needs, run it, write what it commands."""
         program, link, io = self.program, self.link, self.tag_io
+        c = self.timeline
+        k = c.flow_index(g)
+        if self.recipes is not None and 0 <= k < c.n_warm + c.n_shift and \
+                (k - c.n_warm) % c.sub == 0:
+            self._poll_recipes(k)
         if link is None or io is None:
             assert self.plant is not None
             program.cycle(self.plant, g)
@@ -328,6 +382,7 @@ class LineRunner:
             "historian": self._historian_facts(),
             "loop_alarms": dict(self.loop_alarms),
             "station_alarms_raised": dict(self.raised),
+            "recipe_switches": list(self.recipe_switches),
             "bad_controller_outputs": {n: d.block.bad_outputs
                                        for n, d in program.layers.items()},
             "complete": complete,
@@ -389,9 +444,10 @@ class LineRunner:
 
 
 def run_line(sc: LineScenario, out: str | Path, *, clock: str = "lockstep", speed: float = 1.0,
-             plant: str = "in-process", announce: bool = False) -> dict[str, Any]:
+             plant: str = "in-process", recipes: str | Path | None = None,
+             announce: bool = False) -> dict[str, Any]:
     """Run the line until the shift ends or SIGINT/SIGTERM; return the summary."""
-    runner = LineRunner(sc, out, clock=clock, speed=speed, plant=plant)
+    runner = LineRunner(sc, out, clock=clock, speed=speed, plant=plant, recipes=recipes)
     return run_until_signal(lambda stop: runner.run(stop, announce=announce))
 
 
@@ -454,7 +510,8 @@ def run_line_cli(args: Any, sc: LineScenario) -> int:
         except ConfigError as e:
             raise ConfigError(f"--duration {args.duration:g}: {e}") from None
     s = run_line(sc, args.out or "gluedose-run", clock=args.clock or "realtime",
-                 speed=1.0 if args.speed is None else args.speed, plant=plant, announce=True)
+                 speed=1.0 if args.speed is None else args.speed, plant=plant,
+                 recipes=getattr(args, "recipes", None), announce=True)
     print(f"{sc.name}: {sum(s['samples'].values())} samples on {len(s['samples'])} loops, "
           f"{s['overruns']} overruns, CPU {s['cpu_percent'] or 0:.0f} %, historian gaps "
           f"{sum(h['gaps'] for h in s['historian'].values())}")
