@@ -69,6 +69,7 @@ def test_a_good_recipe_switches_at_the_blender_when_its_particles_arrive(ran):
 
 def test_a_bad_recipe_is_refused_naming_the_key_and_the_running_one_kept(ran):
     _, runner, s, _ = ran
+    assert runner.program.station.recipes["surface"].adhesive == 76.0  # untouched
     refused = [r for r in s["recipe_switches"] if "refused" in r]
     assert len(refused) == 1
     assert "a-bad.toml" in refused[0]["refused"]
