@@ -116,3 +116,12 @@ def test_alarms_refuses_an_unknown_run(both):
     _, out, _, _ = both
     with pytest.raises(ConfigError, match="--run 99"):
         _cli(["alarms", str(out / "history.sqlite"), "--run", "99"])
+
+
+def test_an_unreachable_line_plc_is_one_line(tmp_path):
+    from gluedose.runtime._twin_server import free_port
+
+    port = free_port()  # nobody serves there
+    with pytest.raises(ConfigError, match=f"127.0.0.1:{port}.*did not answer"):
+        _cli(["run", "line-shift", "--plant", f"opc.tcp://127.0.0.1:{port}", "--duration", "10",
+              "--out", str(tmp_path / "o")])

@@ -196,9 +196,10 @@ class LineRunner:
         sc, plant, program = self.sc, self.plant, self.program
         h = self.historian = Historian(out / "history.sqlite")
         kind = sc.controller_kind
+        (out / PLANT_RECORD).unlink(missing_ok=True)  # a record is this run's or none
         for name in program.names:
-            h.event(name, 0.0, "mode", f"start: {kind} on the line twin {sc.name} "
-                    f"(in-process, {self.clock_kind}), loop {name}, period {sc.run.dt:g} s, "
+            h.event(name, 0.0, "mode", f"start: {kind} on {self._plant_text()}, scenario "
+                    f"{sc.name}, clock {self.clock_kind}, loop {name}, period {sc.run.dt:g} s, "
                     f"station step {sc.run.station_step:g} s, preview lead {self.lead:.2f} s")
         dt = self.timeline.dt
         period = dt if self.clock_kind == "lockstep" else dt / self.speed
@@ -211,7 +212,12 @@ class LineRunner:
         scheduler = FixedRateScheduler(period, clk)
         link, io = self.link, self.tag_io
         if link is not None and io is not None:
-            await link.start()
+            try:
+                await link.start()
+            except BaseException:  # no plant: nothing ran, nothing is left running
+                await link.stop()
+                h.close()
+                raise
             await self._fetch(io.books_names)
             program.start(io)
         else:
