@@ -9,9 +9,13 @@ Modules: :mod:`~gluedose.line._dosing` (belt weigher, setpoint formula, preview,
 flowmeter), :mod:`~gluedose.line._recipe` (raw materials, glue recipes),
 :mod:`~gluedose.line._station` (barrels, valves, cases, batch sequencer, alarms),
 :mod:`~gluedose.line._scenario` (TOML schema and loader), :mod:`~gluedose.line._simulate`
-(the shift), :mod:`~gluedose.line._output` (line.json and plots).
+(the shift), :mod:`~gluedose.line._output` (line.json and plots),
+:mod:`~gluedose.line._plant` (the line's physics sample by sample: what the twin serves),
+:mod:`~gluedose.line._program` (the line's control program: what ``gluedose run`` runs),
+:mod:`~gluedose.line._alarms` (the station's ISA-18.2 alarms).
 """
 
+from gluedose.line._alarms import StationAlarms
 from gluedose.line._dosing import (
     MAX_HZ,
     OPERATING_HZ,
@@ -21,6 +25,7 @@ from gluedose.line._dosing import (
     BeltConfig,
     BeltSignals,
     PumpCurve,
+    WeigherRecord,
     belt_mass_flow,
     belt_signals,
     dry_mass_flow,
@@ -28,6 +33,8 @@ from gluedose.line._dosing import (
     mean_tracking_delay,
 )
 from gluedose.line._output import line_summary
+from gluedose.line._plant import BeltReading, LineClock, LinePlant, line_clock
+from gluedose.line._program import LayerDosing, LineIO, LineProgram, layer_loop_config
 from gluedose.line._recipe import (
     MATERIAL_DEFAULTS,
     RAW_MATERIALS,
@@ -43,6 +50,7 @@ from gluedose.line._scenario import (
     RecipeChange,
     load_line_scenario,
     parse_line_scenario,
+    parse_recipe,
 )
 from gluedose.line._simulate import (
     LayerMetrics,
@@ -65,6 +73,8 @@ from gluedose.line._station import (
     SequencerConfig,
     SequencerState,
     StationConfig,
+    StationHardware,
+    StationProgram,
     Step,
     physics_step,
     read_sensors,
@@ -84,6 +94,7 @@ __all__ = [
     "Alarm",
     "BeltChange",
     "BeltConfig",
+    "BeltReading",
     "BeltSignals",
     "CaseCommands",
     "CaseConfig",
@@ -91,8 +102,13 @@ __all__ = [
     "Fault",
     "GlueRecipe",
     "LayerConfig",
+    "LayerDosing",
     "LayerMetrics",
     "LayerRun",
+    "LineClock",
+    "LineIO",
+    "LinePlant",
+    "LineProgram",
     "LineResult",
     "LineRun",
     "LineScenario",
@@ -103,18 +119,25 @@ __all__ = [
     "Refill",
     "SequencerConfig",
     "SequencerState",
+    "StationAlarms",
     "StationConfig",
+    "StationHardware",
+    "StationProgram",
     "Step",
+    "WeigherRecord",
     "belt_mass_flow",
     "belt_signals",
     "default_material",
     "default_materials",
     "dry_mass_flow",
     "glue_flow_setpoint",
+    "layer_loop_config",
+    "line_clock",
     "line_summary",
     "load_line_scenario",
     "mean_tracking_delay",
     "parse_line_scenario",
+    "parse_recipe",
     "physics_step",
     "read_sensors",
     "resin_metrics",
