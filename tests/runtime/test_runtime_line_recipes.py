@@ -86,3 +86,43 @@ def test_every_switch_is_in_the_historian_and_the_audit_trail(ran):
     assert any("a-bad.toml refused" in e for e in events)
     assert ("recipe core", "applied") in audit
     assert any(t == "recipe a-bad.toml" and r.startswith("refused") for t, r in audit)
+
+
+def test_an_operator_acknowledges_and_shelves_station_alarms_and_takes_a_loop(tmp_path):
+    from gluedose.blocks import Commands
+    from gluedose.runtime._alarm_report import alarm_report
+
+    sc = load_line_scenario("line-shift")
+    sc = dataclasses.replace(sc, run=dataclasses.replace(sc.run, duration=40.0, warm_up=10.0),
+                             recipe_changes=(), refills=())
+    runner = LineRunner(sc, tmp_path, clock="lockstep", plant="twin")
+    n_warm, inbox = runner.timeline.n_warm, runner.inbox
+    tank = "station:tank:curing_agent:low"  # below its low level from the start
+    modes = []
+
+    def operator(k, outs):
+        modes.append(outs["core"].mode)
+        if k == n_warm + 50:
+            inbox.post("station", Commands(ack_alarm=tank, source="alice"))
+        if k == n_warm + 100:
+            inbox.post("station", Commands(shelve=(tank, "delivery ordered", 35.0),
+                                           source="alice"))
+            inbox.post("station", Commands(ack_alarm="station:nope", source="alice"))
+            inbox.post("core", Commands(mode="manual", manual_value=2.0, source="bob"))
+
+    runner.program.listeners.append(operator)
+    asyncio.run(runner.run(asyncio.Event()))
+    assert modes[n_warm + 99] == "auto"
+    assert modes[-1] == "manual"
+    assert runner.program.layers["core"].u[-1] == 2.0
+    view = {v.id: v for v in runner.station_alarms.alarms.views()}[tank]
+    assert view.state == "unack"  # the shelving expired at 35 s with the tank still low
+    rep = alarm_report(tmp_path / "history.sqlite")
+    assert rep["alarms"][tank]["raised"] == 1
+    with sqlite3.connect(tmp_path / "history.sqlite") as db:
+        texts = [r[0] for r in db.execute("select text from events where loop = 'station'")]
+        audit = db.execute("select user, target, old, new from audit").fetchall()
+    assert any(t.startswith(f"{tank} ack ") for t in texts)
+    assert any(t.startswith(f"{tank} shelved ") and "delivery ordered" in t for t in texts)
+    assert any("refused" in t and "station:nope" in t for t in texts)
+    assert ("alice", f"alarm {tank}", "unack", "ack") in audit

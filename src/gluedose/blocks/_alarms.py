@@ -313,6 +313,26 @@ class AlarmSet:
         """Unshelve one alarm."""
         return self._get(alarm_id).unshelve(t, by)
 
+    def command(self, t: float, by: str, *, ack_all: bool = False, ack: str | None = None,
+                shelve: tuple[str, str, float] | None = None, unshelve: str | None = None
+                ) -> tuple[list[AlarmChange], str | None]:
+        """An operator's alarm command: (the state changes, why it was refused or None).
+
+        ``ack_all`` acknowledges every alarm, ``ack`` one; ``shelve`` = (id, reason, until);
+        an unknown alarm or a shelving without reason or expiry is refused, not raised.
+        """
+        changes: list[AlarmChange] = self.acknowledge(t, by) if ack_all else []
+        try:
+            if ack is not None:
+                changes += self.acknowledge(t, by, ack)
+            if shelve is not None:
+                changes += self.shelve(t, by, *shelve)
+            if unshelve is not None:
+                changes += self.unshelve(t, by, unshelve)
+        except ConfigError as exc:
+            return changes, str(exc)
+        return changes, None
+
     def _get(self, alarm_id: str) -> Alarm:
         try:
             return self._alarms[alarm_id]

@@ -98,7 +98,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from gluedose.blocks._alarms import AlarmChange, AlarmConfig, AlarmSet, AlarmView
+from gluedose.blocks._alarms import AlarmConfig, AlarmSet, AlarmView
 from gluedose.blocks._loop_types import (
     FAULT_REACTIONS,
     MODES,
@@ -280,21 +280,15 @@ class LoopBlock:
             else:
                 events.append(Event("write", f"manual value {cmd.manual_value!r} by "
                                     f"{cmd.source} refused: not a finite number"))
-        changes: list[AlarmChange] = []
         if cmd.ack:
             self.latched = 0
             self._acked = True
             events.append(Event("ack", f"acknowledged by {cmd.source}"))
-            changes += self.alarms.acknowledge(t, cmd.source)
-        try:
-            if cmd.ack_alarm is not None:
-                changes += self.alarms.acknowledge(t, cmd.source, cmd.ack_alarm)
-            if cmd.shelve is not None:
-                changes += self.alarms.shelve(t, cmd.source, *cmd.shelve)
-            if cmd.unshelve is not None:
-                changes += self.alarms.unshelve(t, cmd.source, cmd.unshelve)
-        except ConfigError as exc:  # an unknown alarm, a shelving without reason or expiry
-            events.append(Event("write", f"alarm command by {cmd.source} refused: {exc}"))
+        changes, refused = self.alarms.command(t, cmd.source, ack_all=cmd.ack,
+                                               ack=cmd.ack_alarm, shelve=cmd.shelve,
+                                               unshelve=cmd.unshelve)
+        if refused is not None:  # an unknown alarm, a shelving without reason or expiry
+            events.append(Event("write", f"alarm command by {cmd.source} refused: {refused}"))
         events.extend(Event("alarm", c.text) for c in changes)
         if cmd.mode is not None:
             self._mode_command(cmd, events)

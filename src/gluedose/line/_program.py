@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Protocol
 
 import numpy as np
 
-from gluedose.blocks import LoopBlock, LoopConfig, LoopOutput, Reading
+from gluedose.blocks import Commands, LoopBlock, LoopConfig, LoopOutput, Reading
 from gluedose.controllers import Controller, accepts_preview, make_controller
 from gluedose.line._dosing import U_MAX, U_MIN, WeigherRecord
 from gluedose.line._plant import BeltReading, LineClock
@@ -136,10 +136,11 @@ class LayerDosing:
         self.rsf = np.empty(n)
         self.last: LoopOutput | None = None
 
-    def sample(self, k: int, flow_meas: float | None, rsf: float) -> LoopOutput:
+    def sample(self, k: int, flow_meas: float | None, rsf: float,
+               commands: Sequence[Commands] = ()) -> LoopOutput:
         """Flow sample k: setpoint, the loop block's step; returns its output (write cv_applied).
 
-        ``flow_meas`` None: the flowmeter could not be read.
+        ``flow_meas`` None: the flowmeter could not be read. ``commands``: the operator's.
         """
         q_sp = self.record.forecast(self.shift) * self.ratio_sp[k] / 100.0 / rsf
         q_op, scale = self.q_op, self.scale
@@ -152,7 +153,7 @@ class LayerDosing:
         pv = Reading(None, False, "not read") if flow_meas is None else \
             Reading((flow_meas - q_op) / scale)
         bad = self.block.bad_outputs
-        out = self.block.step(pv, (q_sp - q_op) / scale, preview=ahead)
+        out = self.block.step(pv, (q_sp - q_op) / scale, commands, preview=ahead)
         if self.block.bad_outputs > bad and bad == 0:
             # A diverged controller: the loop step held the pump at the last good command,
             # as the runtime's bad-output policy does; count it.
@@ -211,8 +212,13 @@ class LineProgram:
         for n in self.names:
             self.rsf[n] = io.case_resin_solids_fraction(n) or self._recipe_rsf[n]
 
-    def cycle(self, io: LineIO, g: int) -> dict[str, LoopOutput]:
-        """Run sample ``g`` of the time line: weighers, both loops, the station at a step's end."""
+    def cycle(self, io: LineIO, g: int,
+              commands: Mapping[str, Sequence[Commands]] | None = None
+              ) -> dict[str, LoopOutput]:
+        """Run sample ``g`` of the time line: weighers, both loops, the station at a step's end.
+
+        ``commands``: operator commands per layer for its loop block this period.
+        """
         clock = self.clock
         for n, d in self.layers.items():
             b = io.belt(n)
@@ -238,7 +244,7 @@ class LineProgram:
         outs = {}
         for n, d in self.layers.items():
             q_m = io.flowmeter(n)
-            out = d.sample(k, q_m, self.rsf[n])
+            out = d.sample(k, q_m, self.rsf[n], (commands or {}).get(n, ()))
             io.pump(n, out.cv_applied)
             d.block.finish(out, True)
             outs[n] = out
@@ -255,9 +261,10 @@ class LineProgram:
                 log.warning("t = %.0f s: the station's sensors not read; station step skipped",
                             t)
             else:
-                commands, _ = prog.tick(t, step, sensors, tanks,
-                                        {n: max(v, 0.0) / step for n, v in self._metered.items()})
-                io.station_commands(commands)
+                case_commands, _ = prog.tick(
+                    t, step, sensors, tanks,
+                    {n: max(v, 0.0) / step for n, v in self._metered.items()})
+                io.station_commands(case_commands)
         for listener in self.listeners:
             listener(k, outs)
         return outs

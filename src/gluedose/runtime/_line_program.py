@@ -57,6 +57,7 @@ from gluedose.runtime._historian import Historian
 from gluedose.runtime._line_io import DirectTagLink, LineTwinProcess, OpcuaTagLink, TagLink
 from gluedose.runtime._line_modbus import ModbusTagLink
 from gluedose.runtime._line_twin import PLANT_RECORD, LineTwin, TagLineIO, load_plant_record
+from gluedose.runtime._loop_run import CommandInbox
 from gluedose.runtime._plantio import PlantIOError
 from gluedose.runtime._priority import normal_priority, raise_priority
 from gluedose.runtime._scheduler import (
@@ -156,6 +157,8 @@ class LineRunner:
             raise ConfigError(f"--recipes {recipes}: no such folder")
         self._recipe_seen: set[str] = set()
         self.recipe_switches: list[dict[str, Any]] = []
+        #: operator commands: per layer for its loop block, ``station`` for the station's alarms
+        self.inbox = CommandInbox()
         self.raised: dict[str, int] = {}  # ISA-18.2 raises per station alarm
 
     # -- the historian ----------------------------------------------------------------------
@@ -328,17 +331,38 @@ class LineRunner:
                 self.recipe_switches.append({"file": path.name, "t": t, "layer": ch.layer,
                                              **new, "ratio_at_blender_from": t_eff})
 
+    def _station_commands(self, k: int) -> None:
+        """The operator's commands for the station's alarms (ack, shelve, unshelve)."""
+        h = self.historian
+        t = k * self.timeline.dt
+        for cmd in self.inbox.take("station"):
+            changes, refused = self.station_alarms.alarms.command(
+                t, cmd.source, ack_all=cmd.ack, ack=cmd.ack_alarm, shelve=cmd.shelve,
+                unshelve=cmd.unshelve)
+            if h is None:
+                continue
+            if refused is not None:
+                h.event("station", t, "write", f"alarm command by {cmd.source} refused: "
+                        f"{refused}")
+            for change in changes:
+                h.event("station", t, "alarm", change.text)
+                h.audit(cmd.source, "operator", "line run", f"alarm {change.id}",
+                        change.previous, change.state, "applied")
+
     async def _period(self, g: int) -> None:
         """Period ``g``: read what the program needs, run it, write what it commands."""
         program, link, io = self.program, self.link, self.tag_io
         c = self.timeline
         k = c.flow_index(g)
+        commands = {n: self.inbox.take(n) for n in program.names} if k >= 0 else None
+        if k >= 0:
+            self._station_commands(k)
         if self.recipes is not None and 0 <= k < c.n_warm + c.n_shift and \
                 (k - c.n_warm) % c.sub == 0:
             self._poll_recipes(k)
         if link is None or io is None:
             assert self.plant is not None
-            program.cycle(self.plant, g)
+            program.cycle(self.plant, g, commands)
             self.plant.advance()
             return
         c = self.timeline
@@ -349,7 +373,7 @@ class LineRunner:
         if at is not None and at[1] == c.sub - 1:
             names += io.station_names
         await self._fetch(names)
-        program.cycle(io, g)
+        program.cycle(io, g, commands)
         try:
             await link.send(io.take_writes())
         except PlantIOError as exc:
