@@ -26,7 +26,8 @@ folder                      variables                                    type   
                             started), ``Sample``
 ==========================  ===========================================  =======  =========
 
-Plant time: in realtime it starts at the first read or write (the line rests before) and runs
+Plant time: in realtime it starts at the first write or the first read of a weigher or a
+flowmeter (a program's first period; the line rests before) and runs
 ``speed`` times wall time; a read or a write first brings the plant to the present, sample by
 sample (the flow-loop sample ``[run].dt``), so a command takes effect from the next sample. In
 lockstep (:meth:`LineTwin.advance_to`) it moves only when told.
@@ -183,6 +184,10 @@ class LineTwin:
         while p.g < last and (p.g + 1) * dt <= t + 1e-9:
             p.advance()
 
+    def catch_up(self) -> None:
+        """Bring the plant to the present (realtime; the plant moves on between requests)."""
+        self._catch_up()
+
     def _catch_up(self) -> None:
         if self.lockstep or self._wall0 is None:
             return
@@ -247,8 +252,8 @@ class LineTwin:
 
     def read(self, names: list[str]) -> list[Any]:
         """The values of ``names`` now (the plant brought to the present first)."""
-        if self._wall0 is None:
-            self._wall0 = self._wall()  # plant time starts at the first request
+        if self._wall0 is None and any(n.startswith(("Belt", "Flowmeter")) for n in names):
+            self._wall0 = self._wall()  # a program's first period: plant time starts
         self._catch_up()
         self.reads += 1
         return [self._readers[n]() for n in names]
@@ -259,7 +264,7 @@ class LineTwin:
         if not tag.writable:
             raise ConfigError(f"{name} is read-only")
         if self._wall0 is None:
-            self._wall0 = self._wall()  # plant time starts at the first request
+            self._wall0 = self._wall()  # plant time starts at the first write or weigher read
         self._catch_up()
         self.writes += 1
         folder = name.split(".")[0]
@@ -517,7 +522,8 @@ def serve_line_twin(sc: LineScenario, opcua: tuple[str, int] | None, *, speed: f
         print(f"gluedose twin {sc.name}: serving the line's tag list ({len(twin.tags)} "
               f"variables in {len({t.folder for t in twin.tags})} device folders) on "
               f"{' and '.join(where)} "
-              f"(speed {speed:g}, priority {prio}; plant time starts at the first request, no "
+              f"(speed {speed:g}, priority {prio}; plant time starts with a client's first "
+              "period, no "
               "watchdog); Ctrl-C to stop", flush=True)
         if ready is not None:
             ready()
@@ -526,6 +532,7 @@ def serve_line_twin(sc: LineScenario, opcua: tuple[str, int] | None, *, speed: f
         finally:
             for srv in servers:
                 await srv.stop()
+            twin.catch_up()  # the plant ran on since the last request
 
     t0 = time.monotonic()
     run_until_signal(main)
