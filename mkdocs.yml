@@ -52,6 +52,7 @@ nav:
   - Concepts: concepts.md
   - Commissioning guide: commissioning.md
   - Runtime reference: runtime.md
+  - The line on the runtime: line.md
   - Command line: cli.md
   - Historian: historian.md
   - Web HMI: hmi.md

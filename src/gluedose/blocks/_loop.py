@@ -97,8 +97,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
-from gluedose.blocks._alarms import AlarmChange, AlarmConfig, AlarmSet, AlarmView
+from gluedose.blocks._alarms import AlarmConfig, AlarmSet, AlarmView
 from gluedose.blocks._loop_types import (
     FAULT_REACTIONS,
     MODES,
@@ -280,21 +281,15 @@ class LoopBlock:
             else:
                 events.append(Event("write", f"manual value {cmd.manual_value!r} by "
                                     f"{cmd.source} refused: not a finite number"))
-        changes: list[AlarmChange] = []
         if cmd.ack:
             self.latched = 0
             self._acked = True
             events.append(Event("ack", f"acknowledged by {cmd.source}"))
-            changes += self.alarms.acknowledge(t, cmd.source)
-        try:
-            if cmd.ack_alarm is not None:
-                changes += self.alarms.acknowledge(t, cmd.source, cmd.ack_alarm)
-            if cmd.shelve is not None:
-                changes += self.alarms.shelve(t, cmd.source, *cmd.shelve)
-            if cmd.unshelve is not None:
-                changes += self.alarms.unshelve(t, cmd.source, cmd.unshelve)
-        except ConfigError as exc:  # an unknown alarm, a shelving without reason or expiry
-            events.append(Event("write", f"alarm command by {cmd.source} refused: {exc}"))
+        changes, refused = self.alarms.command(t, cmd.source, ack_all=cmd.ack,
+                                               ack=cmd.ack_alarm, shelve=cmd.shelve,
+                                               unshelve=cmd.unshelve)
+        if refused is not None:  # an unknown alarm, a shelving without reason or expiry
+            events.append(Event("write", f"alarm command by {cmd.source} refused: {refused}"))
         events.extend(Event("alarm", c.text) for c in changes)
         if cmd.mode is not None:
             self._mode_command(cmd, events)
@@ -358,7 +353,7 @@ class LoopBlock:
         return False
 
     def _sample(self, pv: float | None, sp: float, stuck: bool, reading: Reading, late: bool,
-                events: list[Event]) -> tuple[StepOutput, float]:
+                events: list[Event], preview: Any = None) -> tuple[StepOutput, float]:
         """The one LoopStep call of this period; returns it and the output the mode asks for."""
         cfg, step = self.config, self.loop_step
         if self.mode == "auto":
@@ -368,7 +363,7 @@ class LoopBlock:
             if stuck and reading.readback is not None:  # the controller tracks the pump
                 out = step.auto_readback(pv, sp, reading.readback)  # type: ignore[arg-type]
             else:
-                out = step.auto(pv, sp)  # type: ignore[arg-type]  # auto: pv is good
+                out = step.auto(pv, sp, preview)  # type: ignore[arg-type]  # auto: pv is good
             if not out.ok:
                 self.bad_outputs += 1
             return out, out.u
@@ -382,7 +377,7 @@ class LoopBlock:
 
     def step(self, reading: Reading, setpoint: float,
              commands: Commands | Sequence[Commands] = NO_COMMANDS, *,
-             overrun: bool = False) -> LoopOutput:
+             overrun: bool = False, preview: Any = None) -> LoopOutput:
         """Run one period.
 
         Parameters
@@ -395,6 +390,9 @@ class LoopBlock:
             Operator commands of this period (applied in order).
         overrun : bool
             The cycle started later than its deadline + one period.
+        preview : array, optional
+            The setpoints of the coming periods, for a controller that takes them (handed to
+            it in an automatic sample; the dosing line's belt → blender preview).
 
         Returns
         -------
@@ -410,7 +408,7 @@ class LoopBlock:
         pv, status = self._validate(reading, status)
         stuck, status = self._readback(reading, status)
         late = self._transitions(pv is None, status, events)
-        out, cv = self._sample(pv, sp, stuck, reading, late, events)
+        out, cv = self._sample(pv, sp, stuck, reading, late, events, preview)
         self._advance_staged(pv, sp, out.ua, events)
         if pv is not None:
             self._pv_good, self._k_good = pv, self._k

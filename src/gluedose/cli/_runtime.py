@@ -88,6 +88,9 @@ def add_parser(sub: Any) -> None:
     r.add_argument("--insecure", action="store_true", default=None,
                    help="--serve also without security (None endpoint, anonymous viewers): "
                    "loopback addresses only")
+    r.add_argument("--recipes", metavar="DIR",
+                   help="a line run: recipe files (TOML, [layers.<layer>] resin_ratio_pct "
+                   "and/or glue) dropped here while it runs are validated and switched")
     r.add_argument("--out", metavar="DIR", help="output folder (default gluedose-run)")
     r.add_argument("--log-level", default="warning", metavar="LEVEL",
                    help="debug, info, warning (default), error")
@@ -166,12 +169,33 @@ def add_parser(sub: Any) -> None:
                     help="debug, info, warning (default), error")
     st.set_defaults(func=run_steptest_cli)
 
+    al = sub.add_parser(
+        "alarms",
+        help="list a run's alarms from its historian: durations and counts per hour",
+        description="The alarms of one run (ISA-18.2 events of the loops and of a line's "
+        "station) from DB (history.sqlite, sqlite:///PATH or postgresql://…): per alarm how "
+        "often it was raised, how long it was active in total and at most, its state at the "
+        "end; then the raises per hour of run time.",
+    )
+    al.add_argument("db", metavar="DB", help="history.sqlite, sqlite:///PATH or postgresql://…")
+    al.add_argument("--run", metavar="N", type=int, help="run number (default: the last)")
+    al.add_argument("--json", metavar="OUT", help="also write the report as JSON here")
+    al.set_defaults(func=run_alarms)
+
 
 def run_run(args: argparse.Namespace) -> int:
     """``gluedose run``: validate everything, then run until the end or a signal."""
     from gluedose.runtime import build_settings, run, runtime_controller
 
     _log_level(args)
+    from gluedose.runtime._line_program import line_target, run_line_cli
+
+    line = line_target(args.target)
+    if line is not None:  # a line scenario: both loops and the station against its twin
+        return run_line_cli(args, line)
+    if args.recipes:
+        raise ConfigError(f"--recipes {args.recipes}: only for a line scenario (a recipe "
+                          "is the mixing station's)")
     s = build_settings(args.target, plant=args.plant, controller=args.controller,
                        period=args.period, duration=args.duration, clock=args.clock,
                        speed=args.speed, faults=args.faults, out=args.out,
@@ -216,6 +240,11 @@ def run_twin(args: argparse.Namespace) -> int:
     from gluedose.simulation import load_scenario
 
     _log_level(args)
+    from gluedose.runtime._line_program import line_target
+
+    line = line_target(args.scenario)
+    if line is not None:  # the line's twin: its tag list over OPC UA
+        return _line_twin(args, line)
     sc = load_scenario(args.scenario)
     if args.no_disturbance:
         sc = sc.override("disturbance", {})
@@ -266,6 +295,38 @@ def run_twin(args: argparse.Namespace) -> int:
     write_json(out / "twin.json", report)
     print(f"wrote {out / 'twin.json'} ({len(twin.log.watchdog_trips)} watchdog trip(s))",
           flush=True)
+    return 0
+
+
+def _line_twin(args: argparse.Namespace, line: Any) -> int:
+    """``gluedose twin LINE``: the line's tag list over OPC UA and/or its Modbus map."""
+    from gluedose.runtime._line_twin import serve_line_twin
+
+    if args.faults:
+        raise ConfigError(f"--faults {args.faults}: a line's faults are its scenario's "
+                          "[[faults]] table")
+    if not args.speed > 0:
+        raise ConfigError(f"--speed must be > 0, got {args.speed!r}")
+    opcua = _host_port(args.opcua, "--opcua") if args.opcua else None
+    modbus = _host_port(args.modbus, "--modbus") if args.modbus else None
+    if opcua is None and modbus is None:
+        opcua = ("127.0.0.1", 4840)
+    serve_line_twin(line, opcua, speed=args.speed, out=args.out, priority=args.priority,
+                    modbus=modbus)
+    return 0
+
+
+def run_alarms(args: argparse.Namespace) -> int:
+    """``gluedose alarms DB``: the run's alarm table."""
+    from pathlib import Path
+
+    from gluedose._io import write_json
+    from gluedose.runtime._alarm_report import alarm_report, markdown_alarms
+
+    rep = alarm_report(args.db, args.run)
+    print(markdown_alarms(rep))
+    if args.json:
+        write_json(Path(args.json), rep)
     return 0
 
 

@@ -59,8 +59,10 @@ Top level: ``name`` (str), ``description`` (str).
 ``[[refills]]``
     ``time`` [s], ``material``, ``mass`` [kg]: an operator refills a tank.
 ``[[faults]]``
-    ``kind`` ∈ level-detector-stuck, valve-stuck-open, ball-valve-stuck-closed; ``layer``,
-    ``material``, ``start`` [s] (0), ``end`` [s] (never).
+    ``kind`` ∈ level-detector-stuck, valve-stuck-open, ball-valve-stuck-closed (a barrel's:
+    ``layer``, ``material``), agitator-stuck, flowmeter-frozen, belt-scale-drift (a layer's:
+    ``layer``; the drift's ``value`` [% of the reading per minute]), tank-empty (a tank's:
+    ``material``); ``start`` [s] (0), ``end`` [s] (never).
 
 Unknown tables or keys, wrong types, NaN or infinite numbers, negative recipe shares, shares not
 summing to 100 %, unknown raw materials and impossible levels raise
@@ -77,9 +79,10 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from gluedose._validation import nonnegative_param, positive_param
-from gluedose.controllers import DesignContext, build_spec
+from gluedose.controllers import DesignContext, make_controller
 from gluedose.errors import ConfigError
 from gluedose.line._dosing import U_MAX, U_MIN, BeltChange, BeltConfig, PumpCurve
+from gluedose.line._physics import BARREL_FAULTS, LAYER_FAULTS, TANK_FAULTS
 from gluedose.line._recipe import (
     MATERIAL_DEFAULTS,
     RAW_MATERIALS,
@@ -282,8 +285,8 @@ class LineScenario:
             for where, recipe in recipes:
                 self._check_recipe(where, recipe, ly)
         ctx = self.design_context()
-        try:
-            build_spec(self.controller_kind, self.controller.params, ctx)
+        try:  # any kind the scalar engine runs (a kind without a compiled kernel too)
+            make_controller(self.controller_kind, self.controller.params, ctx)
         except ConfigError as e:
             msg = str(e)
             raise ConfigError(
@@ -340,8 +343,13 @@ class LineScenario:
         raise ConfigError(f"no layer {name!r} in this scenario")
 
     def with_controller(self, kind: str, params: Mapping[str, Any] | None = None) -> LineScenario:
-        """A copy driven by controller ``kind`` (validated)."""
-        return replace(self, controller=ControllerConfig(kind=kind, params=dict(params or {})))
+        """A copy driven by controller ``kind`` (validated), designed from the same model.
+
+        The scenario's ``[controller.model]`` (the design model, when the pump's true plant
+        differs from it) is kept: only the kind and its parameters change.
+        """
+        return replace(self, controller=ControllerConfig(kind=kind, params=dict(params or {}),
+                                                         model=self.controller.model))
 
     def ratio_changes(self, layer: str) -> list[tuple[float, float]]:
         """``(time, resin_ratio_pct)`` of ``layer``, starting with ``(−inf, initial)``."""
@@ -558,15 +566,25 @@ def parse_line_scenario(doc: Mapping[str, Any], source: str = "<python>") -> Lin
 
     faults = []
     for ft in top.tables("faults"):
-        ft.required("kind", "layer", "material")
+        ft.required("kind")
+        kind = ft.string("kind")
+        if kind in BARREL_FAULTS:
+            ft.required("layer", "material")
+        elif kind in TANK_FAULTS:
+            ft.required("material")
+        elif kind in LAYER_FAULTS:
+            ft.required("layer")
         mat = ft.string("material")
-        _check_material(ft, mat)
+        if mat is not None:
+            _check_material(ft, mat)
         fd = dict(
-            kind=ft.string("kind"), layer=ft.string("layer"), material=mat,
-            start=ft.number("start"), end=ft.number("end"),
+            kind=kind, layer=ft.string("layer"), material=mat,
+            start=ft.number("start"), end=ft.number("end"), value=ft.number("value"),
         )
-        ft.done(("kind", "layer", "material", "start", "end"))
-        faults.append(_build(Fault, ft, **fd))
+        if kind == "belt-scale-drift":
+            ft.required("value")
+        ft.done(("kind", "layer", "material", "start", "end", "value"))
+        faults.append(_build(Fault, ft, **{k: v for k, v in fd.items() if v is not None}))
 
     top.done(("name", "description", "run", "loop", "controller", "preview", "blender",
               "station", "materials", "layers", "recipe_changes", "refills", "faults"))
@@ -622,3 +640,41 @@ def load_line_scenario(spec: str | Path) -> LineScenario:
     """
     doc, source = read_document(spec, "line")
     return parse_line_scenario(doc, source)
+
+
+def parse_recipe(doc: Mapping[str, Any], sc: LineScenario, source: str) -> list[RecipeChange]:
+    """A recipe loaded while the line runs: ``[layers.<layer>]`` with ``resin_ratio_pct``
+    and/or a ``glue`` table, the keys of a scenario's layer, validated against ``sc`` (a glue
+    with resin solids, a batch that fits the barrels).
+
+    Returns one :class:`RecipeChange` per layer (``time`` 0: the caller sets when).
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file, the key and the value.
+    """
+    top = TableReader(dict(doc), source)
+    lyt = top.table("layers")
+    top.done(("layers",))
+    names = [ly.name for ly in sc.layers]
+    unknown = sorted(set(lyt.data) - set(names))
+    if unknown or not lyt.data:
+        raise ConfigError(f"{source}: [layers]: give some of this line's layers {names}"
+                          + (f", not {unknown}" if unknown else ""))
+    out = []
+    for name in names:
+        if name not in lyt.data:
+            continue
+        t = lyt.table(name)
+        ratio = t.number("resin_ratio_pct")
+        glue = _glue(t, "glue") if t.has("glue") else None
+        t.done(("resin_ratio_pct", "glue"))
+        ch = _build(RecipeChange, t, time=0.0, layer=name, resin_ratio_pct=ratio, glue=glue)
+        if glue is not None:
+            try:
+                sc._check_recipe(f"[layers.{name}.glue]", glue, sc.layer(name))
+            except ConfigError as e:
+                raise ConfigError(f"{source}: {e}") from None
+        out.append(ch)
+    return out
