@@ -235,10 +235,10 @@ class LoopBlock:
         if not reading.ok:  # nothing read: the sensor's bits are held, not cleared
             return None, status | Status.IO_READ | (self._status_prev & HOLD_ON_IO)
         v = reading.value
-        if not _finite(v):
+        if not isinstance(v, int | float) or not math.isfinite(v):
             self._frozen.lost()
             return None, status | Status.PV_NAN
-        pv = float(v)  # type: ignore[arg-type]  # _finite: a finite int or float
+        pv = float(v)
         if not cfg.pv_min <= pv <= cfg.pv_max:
             status |= Status.PV_LIMIT
         if self._pv_good is not None and math.isfinite(cfg.pv_rate_max):
@@ -362,13 +362,13 @@ class LoopBlock:
         """The one LoopStep call of this period; returns it and the output the mode asks for."""
         cfg, step = self.config, self.loop_step
         if self.mode == "auto":
-            if late:
+            if late or pv is None:  # in auto a bad PV is a late sample (_transitions)
                 out = step.hold(step.u_applied)
                 return out, out.ua
             if stuck and reading.readback is not None:  # the controller tracks the pump
-                out = step.auto_readback(pv, sp, reading.readback)  # type: ignore[arg-type]
+                out = step.auto_readback(pv, sp, reading.readback)
             else:
-                out = step.auto(pv, sp)  # type: ignore[arg-type]  # auto: pv is good
+                out = step.auto(pv, sp)
             if not out.ok:
                 self.bad_outputs += 1
             return out, out.u
