@@ -11,7 +11,7 @@ import math
 from collections.abc import Callable
 from typing import Any, TypeVar
 
-from gluedose._validation import finite_param, nonnegative_param, positive_param
+from gluedose._validation import bool_param, finite_param, nonnegative_param, positive_param
 from gluedose.errors import ConfigError
 
 T = TypeVar("T")
@@ -98,10 +98,7 @@ class TableReader:
     def boolean(self, key: str, default: bool) -> bool:
         """A TOML boolean."""
         self._read.add(key)
-        v = self.data.get(key, default)
-        if not isinstance(v, bool):
-            raise ConfigError(f"{self.name(key)} must be true or false, got {v!r}")
-        return v
+        return bool_param(self.name(key), self.data.get(key, default))
 
     def choice(self, key: str, default: str, options: tuple[str, ...]) -> str:
         """One of ``options``."""

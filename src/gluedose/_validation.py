@@ -68,6 +68,28 @@ def limit_param(name: str, value: Any) -> float:
     return float(value)
 
 
+def limits_param(lo_name: str, lo: Any, hi_name: str, hi: Any) -> tuple[float, float]:
+    """Return (lo, hi) as floats or raise ConfigError unless both are limits and lo < hi."""
+    a, b = limit_param(lo_name, lo), limit_param(hi_name, hi)
+    if not a < b:
+        raise ConfigError(f"{lo_name} ({a!r}) must be less than {hi_name} ({b!r})")
+    return a, b
+
+
+def rate_limit_param(name: str, value: Any) -> float:
+    """Return ``value`` as a float or raise ConfigError unless it is > 0 (inf: no limit)."""
+    if not limit_param(name, value) > 0:
+        raise ConfigError(f"{name} must be > 0 (inf: no limit), got {value!r}")
+    return float(value)
+
+
+def bool_param(name: str, value: Any) -> bool:
+    """Return ``value`` or raise ConfigError unless it is a boolean."""
+    if not isinstance(value, bool):
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
+    return value
+
+
 def choice_param(name: str, value: Any, options: tuple[str, ...]) -> str:
     """Return ``value`` or raise ConfigError unless it is one of ``options``."""
     if value not in options:

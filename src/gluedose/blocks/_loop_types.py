@@ -7,12 +7,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from gluedose._validation import (
+    bool_param,
     choice_param,
     count_param,
     finite_param,
-    limit_param,
+    limits_param,
     nonnegative_param,
     positive_param,
+    rate_limit_param,
 )
 from gluedose.errors import ConfigError
 
@@ -119,13 +121,9 @@ class LoopConfig:
             raise ConfigError(f"loop name must be an identifier, got {self.name!r}")
         positive_param("period [s]", self.period)
         for lo, hi in (("pv_min", "pv_max"), ("sp_min", "sp_max")):
-            a, b = limit_param(lo, getattr(self, lo)), limit_param(hi, getattr(self, hi))
-            if not a < b:
-                raise ConfigError(f"{lo} ({a!r}) must be less than {hi} ({b!r})")
+            limits_param(lo, getattr(self, lo), hi, getattr(self, hi))
         for name in ("pv_rate_max", "sp_rate_max", "readback_tolerance"):
-            if not limit_param(name, getattr(self, name)) > 0:
-                raise ConfigError(f"{name} must be > 0 (inf: no limit), got "
-                                  f"{getattr(self, name)!r}")
+            rate_limit_param(name, getattr(self, name))
         for name in ("frozen_tolerance", "frozen_output_move", "pv_resolution",
                      "alarm_off_delay"):
             nonnegative_param(name, getattr(self, name))
@@ -133,9 +131,7 @@ class LoopConfig:
             finite_param(name, getattr(self, name))
         if self.noise_std is not None:
             positive_param("noise_std", self.noise_std)
-        if not isinstance(self.estimate_noise, bool):
-            raise ConfigError(f"estimate_noise must be true or false, got "
-                              f"{self.estimate_noise!r}")
+        bool_param("estimate_noise", self.estimate_noise)
         for name in ("frozen_samples", "resume_samples", "frozen_repeats"):
             count_param(name, getattr(self, name), 0)
         for name in ("recover_samples", "readback_samples", "fault_samples"):

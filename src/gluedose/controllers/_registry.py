@@ -61,15 +61,13 @@ class DesignContext:
     def bumpless_time(self) -> float:
         """Fade time T_b [s] of a bumpless output offset: the model's slowest time constant.
 
-        1/|p| of the slowest non-zero pole of the controller's model; the dead time (at least
-        one second) for a model with only integrating poles. Kinds without an integrator use it
+        :attr:`~gluedose.plants.LinearModel.dominant_time` of the controller's model: 1/|p| of
+        its slowest non-zero pole; the dead time (at least one second) for a model with only
+        integrating poles. Kinds without an integrator use it
         so that a manual → auto transfer fades at the pace of the process itself
         (:func:`~gluedose.controllers._protocol.bumpless_offset`).
         """
-        mags = [abs(complex(p)) for p in self.model.poles if abs(complex(p)) > 1e-12]
-        if mags:
-            return 1.0 / min(mags)
-        return max(self.model.dead_time, 1.0)
+        return self.model.dominant_time
 
 
 Builder = Callable[[Mapping[str, Any], DesignContext], Any]

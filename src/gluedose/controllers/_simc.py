@@ -60,6 +60,7 @@ Notes on the rules:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -151,13 +152,23 @@ def half_rule(model: LinearModel, keep: int) -> tuple[float, tuple[float, ...], 
     if not 0 < keep <= len(taus):
         lags = tuple(taus)
         return k, lags + (0.0,) * (keep - len(lags)), model.dead_time
-    kept = taus[:keep]
-    theta = model.dead_time
-    rest = taus[keep:]
-    if rest:
-        kept[-1] += rest[0] / 2.0
-        theta += rest[0] / 2.0 + sum(rest[1:])
+    kept, theta = split_lags(taus, keep, model.dead_time)
     return k, tuple(kept), theta
+
+
+def split_lags(taus: Sequence[float], keep: int, theta: float) -> tuple[list[float], float]:
+    """The half rule itself [S03, §3]: keep the ``keep`` largest of ``taus`` (largest first).
+
+    The largest neglected lag goes half into the smallest kept one and half into the delay
+    ``theta``, every smaller one in full into the delay. ``keep = 0``: the kept lag is an
+    integrator's infinite one, so its half vanishes there. Returns (kept lags, delay) [s].
+    """
+    kept, rest = list(taus[:keep]), taus[keep:]
+    if rest:
+        if kept:
+            kept[-1] += rest[0] / 2.0
+        theta += rest[0] / 2.0 + sum(rest[1:])
+    return kept, theta
 
 
 def _gains(k: float, tau1: float, theta: float, tau_c: float | None) -> tuple[float, float, float]:
@@ -230,16 +241,8 @@ def _integrating(st: ModelStructure, form: str, tau_c: float | None, kind: str) 
     # Integrator = the retained τ1 → ∞ of the half rule [S03, §3]: the largest neglected lag
     # goes half into θ (half into the infinite τ1, where it vanishes), the others in full.
     # PID keeps the largest lag as τ2 (the next one is split between τ2 and θ).
-    lags = list(st.lags)
-    theta = st.dead_time
-    tau2 = 0.0
-    if form == "PID" and lags:
-        tau2 = lags.pop(0)
-        if lags:
-            tau2 += lags[0] / 2.0
-            theta += lags[0] / 2.0 + sum(lags[1:])
-    elif lags:
-        theta += lags[0] / 2.0 + sum(lags[1:])
+    kept, theta = split_lags(st.lags, 1 if form == "PID" else 0, st.dead_time)
+    tau2 = kept[0] if kept else 0.0
     tc = _default_tau_c(theta, st, kind) if tau_c is None else tau_c
     kp = st.gain
     # [S03, Table 1], integrating (with lag):  Kc = 1/(k'(τc + θ)),  τI = 4(τc + θ),  τD = τ2

@@ -101,12 +101,22 @@ class LinearModel:
         """
         taus = []
         for p in self.poles:
-            if abs(p.imag) > 1e-9 * max(1.0, abs(p.real)) or not p.real < 0:
+            if not is_real_pole(complex(p)) or not p.real < 0:
                 raise ConfigError(
                     f"this rule needs real stable poles; the model is {self.structure().describe()}"
                 )
             taus.append(float(-1.0 / p.real))
         return tuple(sorted(taus, reverse=True))
+
+    @property
+    def dominant_time(self) -> float:
+        """1/|p| of the slowest non-zero pole [s]; the dead time (at least 1 s) if there is none.
+
+        The pace of the process: the fade time of a bumpless transfer
+        (:attr:`~gluedose.controllers.DesignContext.bumpless_time`), τ1 of kind ``improved``.
+        """
+        mags = [abs(complex(p)) for p in self.poles if abs(complex(p)) > 1e-12]
+        return 1.0 / min(mags) if mags else max(self.dead_time, 1.0)
 
     def structure(self) -> ModelStructure:
         """The model factored into gain, integrators, real lags and oscillating pairs.
@@ -141,9 +151,16 @@ class LinearModel:
         return LinearModel(self.num, den, 0.0)
 
 
-#: Relative size of an imaginary part below which a pole counts as real (a double real pole
-#: comes out of np.roots as a pair split by ≈ √eps).
-REAL_POLE_RTOL = 1e-6
+#: Size of an imaginary part, relative to max(1, |p|), below which a pole counts as real:
+#: np.roots spreads a repeated real root by ≈ eps^(1/m) (≈ √eps for a double one, ≈ 6e-6 for
+#: a triple one).
+REAL_POLE_TOLERANCE = 1e-4
+
+
+def is_real_pole(p: complex) -> bool:
+    """Whether ``p`` counts as a real pole (:data:`REAL_POLE_TOLERANCE`); the one rule of every
+    model class."""
+    return abs(p.imag) <= REAL_POLE_TOLERANCE * max(1.0, abs(p))
 
 
 def _fmt(x: float) -> str:
@@ -259,7 +276,7 @@ def model_structure(model: LinearModel) -> ModelStructure:
     roots = np.roots(den) if len(den) > 1 else np.zeros(0, dtype=complex)
     seen_conjugate: list[complex] = []
     for p in (complex(r) for r in roots):
-        if abs(p.imag) <= REAL_POLE_RTOL * abs(p):
+        if is_real_pole(p):
             p = complex(p.real, 0.0)
         if p.imag < 0.0:
             seen_conjugate.append(p)

@@ -187,8 +187,9 @@ from gluedose.controllers._protocol import (
     bumpless_offset,
 )
 from gluedose.controllers._registry import DesignContext, ParamReader, register_kind
+from gluedose.controllers._simc import split_lags
 from gluedose.errors import ConfigError
-from gluedose.plants import LinearModel, discretise, plant_advance, plant_output
+from gluedose.plants import LinearModel, discretise, is_real_pole, plant_advance, plant_output
 
 # ---- parameter vector p: header ------------------------------------------------------------
 P_DT = 0  # sample time h [s]
@@ -628,12 +629,14 @@ PREVIEW_WINDOW_SIGMAS = 4.0
 PREVIEW_MEMORY_PER_SMOOTHING = 0.5
 ZERO_FLOOR_PER_BANDWIDTH = 1e-3
 DISTURBANCE_MODEL = "constant"
-REAL_POLE_TOLERANCE = 1e-4  # |Im p|/|p| below which a pole is real
 
 CLASS_FIRST_ORDER = "first order + dead time"
 CLASS_REAL = "second order + dead time, real poles"
 CLASS_COMPLEX = "second order + dead time, complex poles"
 CLASS_INTEGRATING = "integrating + dead time"
+#: The model's class (:attr:`~gluedose.plants.ModelStructure.model_class`) → its name here.
+_CLASSES = {"foptd": CLASS_FIRST_ORDER, "soptd": CLASS_REAL, "soptd-complex": CLASS_COMPLEX,
+            "integrating": CLASS_INTEGRATING}
 
 
 def _poly(values: np.ndarray) -> str:
@@ -681,8 +684,7 @@ def reduced_model(model: LinearModel) -> tuple[LinearModel, str]:
     gain_sign = float(num[0]) / lead
     if not gain_sign > 0.0 or (den[-1] != 0.0 and not float(num[0]) / float(den[-1]) > 0.0):
         raise ConfigError(f"{name} needs a positive gain, got num={_poly(num)}, den={_poly(den)}")
-    # np.roots spreads a repeated real root by ~eps^(1/m) (≈ 6e-6 for a triple one)
-    complex_poles = any(abs(p.imag) > REAL_POLE_TOLERANCE * max(1.0, abs(p)) for p in poles)
+    complex_poles = not all(is_real_pole(complex(p)) for p in poles)
     if den.size <= 3:
         reduced = LinearModel((float(num[0]),), tuple(float(v) for v in den), model.dead_time)
     elif complex_poles:
@@ -696,32 +698,14 @@ def reduced_model(model: LinearModel) -> tuple[LinearModel, str]:
         # half rule [S03]: the largest neglected lag split between the smallest kept one and
         # the dead time, every smaller one added to the dead time
         taus = sorted((-1.0 / float(p.real) for p in poles[~is_zero]), reverse=True)
-        keep = 1 if zero else 2
-        kept, rest = taus[:keep], taus[keep:]
-        theta = model.dead_time + rest[0] / 2.0 + sum(rest[1:])
-        kept[-1] += rest[0] / 2.0
+        kept, theta = split_lags(taus, 1 if zero else 2, model.dead_time)
         # static gain, or the velocity gain of the integrating model: num/(lead·Π|p|)
         k = float(num[0]) / (lead * float(np.prod(np.abs(poles[~is_zero].real))))
         if zero:
             reduced = LinearModel((k,), (kept[0], 1.0, 0.0), theta)
         else:
             reduced = LinearModel((k,), (kept[0] * kept[1], kept[0] + kept[1], 1.0), theta)
-    rden = np.trim_zeros(np.asarray(reduced.den, dtype=float), "f")
-    if rden.size == 2:
-        cls = CLASS_INTEGRATING if rden[-1] == 0.0 else CLASS_FIRST_ORDER
-    elif rden[-1] == 0.0:
-        cls = CLASS_INTEGRATING
-    elif any(abs(p.imag) > REAL_POLE_TOLERANCE * max(1.0, abs(p)) for p in np.roots(rden)):
-        cls = CLASS_COMPLEX
-    else:
-        cls = CLASS_REAL
-    return reduced, cls
-
-
-def dominant_time(model: LinearModel) -> float:
-    """τ1: 1/|p| of the slowest non-zero pole of ``model`` (its dead time, >= 1 s, if none)."""
-    mags = [abs(complex(p)) for p in model.poles if abs(complex(p)) > 1e-12]
-    return 1.0 / min(mags) if mags else max(model.dead_time, 1.0)
+    return reduced, _CLASSES[reduced.structure().model_class]
 
 
 def _reference_model(model: LinearModel, tau1: float, delay: float) -> LinearModel:
@@ -751,7 +735,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     rd = ParamReader("improved", params)
     model, model_class = reduced_model(ctx.model)
     theta = model.dead_time
-    tau1 = dominant_time(model)
+    tau1 = model.dominant_time
     h = ctx.dt
     theta_eff = max(theta, MIN_DEAD_TIME_SAMPLES * h)
     omega = rd.positive("bandwidth", BANDWIDTH_TIMES_DEAD_TIME / theta_eff)
