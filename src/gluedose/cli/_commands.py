@@ -58,11 +58,11 @@ def add_parser(sub: Any) -> None:
 def run_simulate(args: argparse.Namespace) -> int:
     """Simulate; validate everything before anything is written."""
     sc = load_scenario(args.scenario)
-    controller_for(sc, args.controller)  # a bad kind or parameter fails here, before output
+    ctrl = controller_for(sc, args.controller)  # a bad kind or parameter fails before output
     out = prepare_out_dir(args.out)
     label = f"simulate {args.controller or sc.controller.kind}"
     with progress_bar(2 * sc.run.steps, label) as step:
-        run = evaluate(sc, args.controller, progress=step)
+        run = evaluate(sc, progress=step, controller=ctrl)
     write_csv(out / "timeseries.csv", run.result.columns())
     write_json(out / "metrics.json", {"scenario": sc.name, "controller": run.kind, **run.metrics})
     save(plot_result(run.result), out / "plot.png")
@@ -77,10 +77,10 @@ def run_benchmark(args: argparse.Namespace) -> int:
     """Benchmark; validate every kind before anything is written."""
     sc = load_scenario(args.scenario)
     kinds = parse_kinds(args.controllers)
-    check_kinds(sc, kinds)
+    ctrls = check_kinds(sc, kinds)
     out = prepare_out_dir(args.out)
     with progress_bar(2 * sc.run.steps * len(kinds), f"benchmark {sc.name}") as step:
-        runs = benchmark(sc, kinds, progress=step)
+        runs = benchmark(sc, kinds, progress=step, controllers=ctrls)
     bound = runs[0].metrics.get("iae_lower_bound") if runs else None
     write_json(
         out / "metrics.json",

@@ -27,12 +27,17 @@ def evaluate(
     kind: str | None = None,
     params: dict[str, Any] | None = None,
     progress: Callable[[int], None] | None = None,
+    controller: Controller | None = None,
 ) -> ControllerRun:
-    """Main run + clean servo run of one controller, with every metric of metrics.json."""
-    ctrl = controller_for(scenario, kind, params)
-    servo_ctrl = controller_for(scenario.without_disturbance_and_noise(), kind, params)
+    """Main run + clean servo run of one controller, with every metric of metrics.json.
+
+    The controller is designed once (or ``controller``, already designed, is used) and runs
+    both: :func:`~gluedose.simulation.simulate` resets it first, and the servo variant has
+    the same design context.
+    """
+    ctrl = controller if controller is not None else controller_for(scenario, kind, params)
     main = simulate(scenario, controller=ctrl, progress=progress)
-    servo = simulate(scenario, servo=True, controller=servo_ctrl, progress=progress)
+    servo = simulate(scenario, servo=True, controller=ctrl, progress=progress)
     return ControllerRun(ctrl.kind, main, servo, compute_metrics(main, servo))
 
 
@@ -56,10 +61,17 @@ def benchmark(
     scenario: Scenario,
     kinds: Sequence[str],
     progress: Callable[[int], None] | None = None,
+    controllers: Sequence[Controller] | None = None,
 ) -> list[ControllerRun]:
-    """Evaluate each kind on ``scenario`` (servo metrics from a separate clean run)."""
-    check_kinds(scenario, kinds)
-    return [evaluate(scenario, k, progress=progress) for k in kinds]
+    """Evaluate each kind on ``scenario`` (servo metrics from a separate clean run).
+
+    Every controller is designed once, all before the first run (:func:`check_kinds`), unless
+    ``controllers`` (that check's result, one per kind) are given.
+    """
+    ctrls = check_kinds(scenario, kinds) if controllers is None else controllers
+    if len(ctrls) != len(kinds):
+        raise ValueError(f"benchmark: {len(ctrls)} controllers for {len(kinds)} kinds")
+    return [evaluate(scenario, progress=progress, controller=c) for c in ctrls]
 
 
 TABLE_COLUMNS = (
