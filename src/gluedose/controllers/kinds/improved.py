@@ -120,24 +120,14 @@ preview_smoothing, preview_memory
 preview_observer_bandwidth
     ω_p [rad/s]: the estimator poles while a setpoint is previewed.
 
-State layout (``controller.signals()`` names it; :func:`improved_signals` decodes a snapshot)
----------------------------------------------------------------------------------------------
-The protocol's slots (applied and computed u of the previous sample, manual flag), then, by
-name (module constants ``X_*``): ``X_STARTED``; ``X_ACTIVE`` index of the unit in use
-(``parameters["nn_units"]`` lists its factors); ``X_RBAR`` TD output r̄; ``X_DIR``, ``X_STEP``
-sign and size of the last setpoint step; ``X_GATE`` learning gate; ``X_TRANSITION``; ``X_YP``,
-``X_VP`` predicted output and rate one dead time ahead; ``X_SIGMA`` sliding variable;
-``X_ULAW`` law output before the clip; ``X_DHAT`` total disturbance of the active unit [input
-units]; ``X_SWITCHES`` number of unit changes; ``X_BUMP`` the bumpless offset; ``X_NVAR`` σ̂²;
-``X_NFLOOR`` N̂; ``X_MODE`` which surface acted (rate-limited or ideal/tail); ``X_PREVIEWED``
-whether the law tracked a preview; ``X_TARGET``, ``X_TARGET_RATE`` what it drove ŷp and
-dŷp/dt to; ``X_WSTAR`` the input it acted around (r̄/k or u_ff); ``X_HIST_HEAD``,
-``X_PLAN_FILLED`` the plan ring's slot of now and how many future samples it holds. The
-preview block (``ControllerSpec.preview``: the count, then the values) is at ``x[q[Q_PV]]``
-and the plan ring (H past samples, now, and the capacity ahead) at ``x[q[Q_HIST]]``. Unit j's
-observer block (ζ1, ζ2, d̂, J, residual, filtered residual, dḋ) is at
-``x[q[unit_index(j) + Q_XS]]`` (layouts ``Q_*`` and ``S_*`` of
-:mod:`gluedose.controllers._improved_bank`); integer offsets are in ``q`` (``Q_*``).
+State layout
+------------
+The parameter, offset and state layout (``P_*``, ``Q_*``, ``X_*``) and :func:`improved_signals`,
+which decodes a snapshot (``controller.signals()``), are in
+:mod:`gluedose.controllers._improved_layout`; the sample kernel :func:`improved_update` in
+:mod:`gluedose.controllers._improved_kernel`, the preview's in
+:mod:`gluedose.controllers._improved_preview`, the bank's and the surface's in
+:mod:`gluedose.controllers._improved_bank` and :mod:`gluedose.controllers._improved_surface`.
 """
 
 from __future__ import annotations
@@ -149,461 +139,89 @@ from typing import Any
 import numpy as np
 from scipy.signal import tf2ss
 
-from gluedose._kernel import kernel
 from gluedose.controllers._improved_bank import (
-    Q_XS,
-    QH_N,
-    QH_NOMINAL,
-    S_J,
-    S_RES,
-    U_A0,
-    U_A1,
-    U_B,
-    U_FACTORS,
-    U_KINV,
-    U_MODES,
-    U_THETA,
     bank_design,
     bank_grid,
-    bank_observe,
-    bank_predict,
-    bank_select,
     phase_coefficients,
-    unit_disturbance,
-    unit_index,
-    unit_offset,
 )
-from gluedose.controllers._improved_surface import (
-    first_order_law,
-    rate_limited_law,
-    surface_smc_law,
+from gluedose.controllers._improved_kernel import improved_update, noise_update, setpoint_filter
+from gluedose.controllers._improved_layout import (
+    P_ADAPT,
+    P_BUMP_DECAY,
+    P_C_T,
+    P_DT,
+    P_FLOOR,
+    P_GATE,
+    P_HYST,
+    P_K_S,
+    P_K_SW,
+    P_NOISE,
+    P_NOISE_LAMBDA,
+    P_NOISE_Z,
+    P_ORDER,
+    P_PV_BETA,
+    P_PV_SIGMA,
+    P_PV_WIDTH,
+    P_RATE,
+    P_RATE_PLAN,
+    P_REF_KINV,
+    P_REF_O,
+    P_RES_FILTER,
+    P_SIZE,
+    P_SP_ALPHA,
+    P_SP_RELATIVE,
+    P_SP_THRESHOLD,
+    P_TAU1,
+    P_TOLERANCE,
+    P_UHI,
+    P_UHI_PLAN,
+    P_ULO,
+    P_ULO_PLAN,
+    P_V_EPS,
+    Q_BANK,
+    Q_HIST,
+    Q_HIST_N,
+    Q_HIST_PAST,
+    Q_PV,
+    Q_QBANK,
+    Q_REF,
+    Q_REF_END,
+    Q_SIZE,
+    Q_XREF,
+    Q_XREF_END,
+    X_HEAD,
+    X_HIST_HEAD,
+    X_NCOUNT,
+    X_NVAR,
+    X_PLAN_FILLED,
+    improved_signals,
 )
-from gluedose.controllers._protocol import (
-    X_COMMON,
-    X_U_APPLIED,
-    X_U_COMPUTED,
-    ControllerSpec,
-    bumpless_decay,
-    bumpless_offset,
-)
+from gluedose.controllers._improved_preview import plan_update, preview_target
+from gluedose.controllers._protocol import ControllerSpec, bumpless_decay
 from gluedose.controllers._registry import DesignContext, ParamReader, register_kind
 from gluedose.controllers._simc import split_lags
 from gluedose.errors import ConfigError
-from gluedose.plants import LinearModel, discretise, is_real_pole, plant_advance, plant_output
+from gluedose.plants import LinearModel, discretise, is_real_pole
 
-# ---- parameter vector p: header ------------------------------------------------------------
-P_DT = 0  # sample time h [s]
-P_ULO_PLAN, P_UHI_PLAN = 1, 2  # limits the surface is designed for (pump limits − plan margin)
-P_ULO, P_UHI = 3, 4  # limits the output is clipped to (pump limits − clip margin)
-P_V_EPS = 5  # smallest |V±| the surface is given [input units]
-P_K_SW = 6  # switching gain K of the boundary layer [input units] (inf: linear reaching)
-P_C_T = 7  # surface tail rate c_t [1/s]
-P_K_S = 8  # reaching rate k_s [1/s]
-P_SP_THRESHOLD = 9  # setpoint filter: step threshold [output units]
-P_SP_ALPHA = 10  # setpoint filter: 1 − exp(−h/T_f)
-P_TOLERANCE = 11  # bank: consistency tolerance ρ (relative)
-P_FLOOR = 12  # bank: consistency floor, as a fraction of the last setpoint step (squared)
-P_HYST = 13  # bank: selection hysteresis, as a fraction of the last setpoint step
-P_GATE = 14  # bank: learning-gate rate, as a fraction of |Δr|/τ1
-P_TAU1 = 15  # dominant time constant τ1 of the nominal model [s]
-P_ADAPT = 16  # 1: the network selects the unit; 0: the nominal unit always (NN off)
-P_REF_O = 17  # O = [C; CA] of the reference model (2×2)
-P_REF_KINV = 21  # input per unit output at rest of the reference model
-P_SP_RELATIVE = 22  # setpoint filter: threshold as a fraction of the largest setpoint excursion
-P_BUMP_DECAY = 23  # e^(−h/T_b) of the bumpless offset
-P_ORDER = 24  # order n of the model (1 or 2)
-P_RATE = 25  # rate limit R of the pump [input units/s] (inf: none)
-P_RATE_PLAN = 26  # rate the plan uses, R·(1 − plan margin)
-P_NOISE = 27  # measurement noise σ given [output units]; < 0: estimated online
-P_NOISE_LAMBDA = 28  # forgetting per sample of the noise estimate
-P_NOISE_Z = 29  # z of the selection's noise band z²·(1 − λ)·σ̂²
-P_RES_FILTER = 30  # residual filter T_r over h (the filter's full time constant in samples)
-P_PV_SIGMA = 31  # preview: σ_s of the Gaussian smoother of the previewed setpoint [s]
-P_PV_WIDTH = 32  # preview: half-width W of the smoother's window [s]
-P_PV_BETA = 33  # preview: weight β = 1 − e^(−h/T_p) of a new forecast in the plan
-P_SIZE = 34
-
-# ---- integer offsets q --------------------------------------------------------------------
-Q_REF, Q_REF_END = 0, 1  # parameter slice of the reference model (gate)
-Q_XREF, Q_XREF_END = 2, 3  # state slice of the reference model
-Q_BANK = 4  # offset of the bank's float block in p
-Q_QBANK = 5  # offset of the bank's integer block in q
-Q_PV = 6  # offset of the preview block in x: x[Q_PV] = n given, then the values
-Q_HIST = 7  # offset of the plan ring in x (setpoint plan from H − 1 samples ago to N ahead)
-Q_HIST_N = 8  # length of the plan ring, H + N + 1 [samples]
-Q_HIST_PAST = 9  # H: samples of the past the ring keeps (this one included)
-Q_SIZE = 10
-
-# ---- state vector x ------------------------------------------------------------------------
-# x[X_U_APPLIED], x[X_U_COMPUTED], x[X_MANUAL]: the protocol's slots
-X_STARTED = X_COMMON  # 0 until the first update
-X_ACTIVE = X_COMMON + 1  # index of the unit the law uses at this sample
-X_RBAR = X_COMMON + 2  # TD output r̄ (filtered setpoint) [output units]
-X_DIR = X_COMMON + 3  # sign of the last setpoint step (+1 up, −1 down, 0 none yet)
-X_STEP = X_COMMON + 4  # size |Δr̄| of the last setpoint step [output units]
-X_GATE = X_COMMON + 5  # learning gate in [0, 1]
-X_TRANSITION = X_COMMON + 6  # 1 from a setpoint step until its response has passed
-X_OPENED = X_COMMON + 7  # 1 once the gate has opened in the current transition
-X_YP = X_COMMON + 8  # predicted output ŷp one dead time ahead (active unit) [output units]
-X_VP = X_COMMON + 9  # predicted rate dŷp/dt [output units/s]
-X_SIGMA = X_COMMON + 10  # sliding variable σ
-X_ULAW = X_COMMON + 11  # law output before the clip [input units]
-X_DHAT = X_COMMON + 12  # total disturbance d̂ of the active unit [input units]
-X_WREF = X_COMMON + 13  # input of the reference model at this sample
-X_SWITCHES = X_COMMON + 14  # number of unit changes so far
-X_R0 = X_COMMON + 15  # r̄ at the first sample (the reference model sees r̄ − r̄0)
-X_EXCURSION = X_COMMON + 16  # largest |r̄ − r̄0| so far [output units]
-X_BUMP = X_COMMON + 17  # bumpless output offset [input units]
-X_NVAR = X_COMMON + 18  # noise variance σ̂² (estimated or given) [output units²]
-X_NCOUNT = X_COMMON + 19  # second differences seen by the estimate
-X_RES1, X_RES2 = X_COMMON + 20, X_COMMON + 21  # last two residuals of the nominal unit
-X_NFLOOR = X_COMMON + 22  # noise floor N̂ of the scores (gated like them) [output units²]
-X_MODE = X_COMMON + 23  # law: 0 tail / ideal-pump surface, 1 rate-limited surface
-X_YREF = X_COMMON + 24  # previous output of the reference model (first-order gate)
-X_HIST_HEAD = X_COMMON + 25  # slot of this sample's time in the plan ring
-X_PREVIEWED = X_COMMON + 26  # 1 if this sample's law tracked a previewed setpoint
-X_TARGET = X_COMMON + 27  # target of the law at the prediction time (r̄, or y_d(t + θ)) [output]
-X_TARGET_RATE = X_COMMON + 28  # its rate (0 without a preview) [output units/s]
-X_WSTAR = X_COMMON + 29  # input the law acts around: r̄/k, or the model inverse u_ff [input]
-X_PLAN_FILLED = X_COMMON + 30  # future samples the plan ring holds a forecast for
-X_HEAD = X_COMMON + 31  # first slot of the reference model's state
-
-
-@kernel
-def setpoint_filter(
-    rbar: float, r: float, threshold: float, alpha: float
-) -> tuple[float, float]:
-    """TD step: filtered setpoint r̄ and the setpoint step taken now (0 if none).
-
-    A change larger than ``threshold`` is a setpoint step and passes at once (the transition
-    is arranged by the sliding surface); smaller ones are interference and are low-passed:
-    r̄ ← r̄ + α·(r − r̄), α = 1 − exp(−h/T_f), the exact sampled first-order filter.
-    """
-    if abs(r - rbar) > threshold:
-        return r, r - rbar
-    return rbar + alpha * (r - rbar), 0.0
-
-
-@kernel
-def noise_update(p: np.ndarray, x: np.ndarray, res: float) -> None:
-    """Update the noise variance σ̂² from the nominal unit's a-priori residual r_k.
-
-    White noise of variance σ² gives second differences Δ²r = r_k − 2r_{k−1} + r_{k−2} of
-    variance 6σ² while the slow part of r (model mismatch, disturbance) contributes ≈ r̈·h²:
-        σ̂² ← σ̂² + w·(Δ²r²/6 − σ̂²),   w = max(1/N, 1 − λ_n)
-    (a running mean over the first samples, then forgetting with memory T_n). A given noise
-    level (``P_NOISE`` >= 0) is used as is.
-    """
-    if p[P_NOISE] >= 0.0:
-        x[X_NVAR] = p[P_NOISE] * p[P_NOISE]
-        return
-    n = x[X_NCOUNT]
-    if n >= 0.0:
-        d2 = res - 2.0 * x[X_RES1] + x[X_RES2]
-        w = max(1.0 / (n + 1.0), 1.0 - p[P_NOISE_LAMBDA])
-        x[X_NVAR] += w * (d2 * d2 / 6.0 - x[X_NVAR])
-    x[X_NCOUNT] = n + 1.0
-    x[X_RES2] = x[X_RES1]
-    x[X_RES1] = res
-
-
-@kernel
-def plan_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, r: float, start: bool) -> None:
-    """Advance the plan ring one sample and merge this sample's setpoint and preview into it.
-
-    The ring holds the setpoint plan at the times k − H + 1 … k + N (slot of time k + i at
-    ``(head + i) mod (H + N + 1)``); ``x[X_PLAN_FILLED]`` future slots hold a plan. Each preview
-    is a new forecast of instants already forecast before, so a slot keeps the exponentially
-    forgotten mean of what the forecasts said about its instant, P ← P + β·(f − P),
-    β = 1 − e^(−h/T_p); an instant seen for the first time takes the forecast as it is. This
-    sample's setpoint is the forecast of now. Without a preview the plan is just the setpoint
-    (nothing is averaged, and the future is forgotten).
-    """
-    ring, size = q[Q_HIST], q[Q_HIST_N]
-    pv = q[Q_PV]
-    if start:
-        for i in range(size):
-            x[ring + i] = r
-        x[X_HIST_HEAD] = 0.0
-        x[X_PLAN_FILLED] = 0.0
-    head = int(x[X_HIST_HEAD])
-    if not start:
-        head += 1
-        if head >= size:
-            head = 0
-        x[X_HIST_HEAD] = float(head)
-    n = min(int(x[pv]), size - q[Q_HIST_PAST] - 1)
-    filled = int(x[X_PLAN_FILLED]) - (0 if start else 1)
-    beta = p[P_PV_BETA]
-    if n == 0 or filled < 0:
-        x[ring + head] = r
-    else:
-        x[ring + head] += beta * (r - x[ring + head])
-    if n == 0:
-        x[X_PLAN_FILLED] = 0.0
-        return
-    for i in range(1, n + 1):
-        j = head + i
-        if j >= size:
-            j -= size
-        if i <= filled:
-            x[ring + j] += beta * (x[pv + i] - x[ring + j])
-        else:
-            x[ring + j] = x[pv + i]
-    x[X_PLAN_FILLED] = float(max(filled, n))
-
-
-@kernel
-def preview_target(
-    p: np.ndarray, q: np.ndarray, x: np.ndarray, tc: float
-) -> tuple[float, float, float]:
-    """Smoothed setpoint plan and its first two derivatives at ``tc`` seconds ahead.
-
-    The plan (:func:`plan_update`) at τ_i = i·h (i <= 0: the past and now, i > 0: the
-    forecast future, held at its last planned value beyond) is smoothed with a Gaussian of
-    standard deviation σ_s over |τ_i − tc| <= W. The derivatives are the Gaussian-weighted
-    least-squares fit of a parabola c0 + c1·s + c2·s²/2 (s = τ − tc) — on a symmetric window
-    exactly the Gaussian's derivative kernels, s·k and (s² − σ²)·k, so they are those of the
-    smoothed signal, and exact for a parabola on any window:
-
-        k_i = exp(−s_i²/2σ²),  M_j = Σ k_i s_i^j,  B_j = Σ k_i s_i^j r_i
-        r_s = B0/M0;   [M0 M1 M2/2; M1 M2 M3/2; M2/2 M3/2 M4/4]·[c0; c1; c2] = [B0; B1; B2/2]
-        ṙ_s = c1,  r̈_s = c2
-    """
-    h = p[P_DT]
-    sigma = p[P_PV_SIGMA]
-    width = p[P_PV_WIDTH]
-    ring, size = q[Q_HIST], q[Q_HIST_N]
-    past = q[Q_HIST_PAST]
-    head = int(x[X_HIST_HEAD])
-    filled = int(x[X_PLAN_FILLED])
-    i_lo = max(math.ceil((tc - width) / h), 1 - past)
-    i_hi = math.floor((tc + width) / h)
-    inv = 0.5 / (sigma * sigma)
-    m0 = m1 = m2 = m3 = m4 = b0 = b1 = b2 = 0.0
-    for i in range(i_lo, i_hi + 1):
-        j = head + min(i, filled)
-        if j < 0:
-            j += size
-        elif j >= size:
-            j -= size
-        v = x[ring + j]
-        s = i * h - tc
-        s2 = s * s
-        k = math.exp(-s2 * inv)
-        m0 += k
-        m1 += k * s
-        m2 += k * s2
-        m3 += k * s2 * s
-        m4 += k * s2 * s2
-        b0 += k * v
-        b1 += k * s * v
-        b2 += k * s2 * v
-    # Cramer's rule on the symmetric 3×3 system (second and third unknowns)
-    a11, a12, a13 = m0, m1, 0.5 * m2
-    a22, a23, a33 = m2, 0.5 * m3, 0.25 * m4
-    r1, r2, r3 = b0, b1, 0.5 * b2
-    det = (a11 * (a22 * a33 - a23 * a23) - a12 * (a12 * a33 - a23 * a13)
-           + a13 * (a12 * a23 - a22 * a13))
-    c1 = (a11 * (r2 * a33 - a23 * r3) - r1 * (a12 * a33 - a23 * a13)
-          + a13 * (a12 * r3 - r2 * a13)) / det
-    c2 = (a11 * (a22 * r3 - r2 * a23) - a12 * (a12 * r3 - r2 * a13)
-          + r1 * (a12 * a23 - a22 * a13)) / det
-    return b0 / m0, c1, c2
-
-
-@kernel
-def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: float) -> float:
-    """One sample of kind ``improved`` (module docstring); return u_k.
-
-    Order: the learning gate from the reference model (1 while previewing); every unit of the
-    bank advances with the applied u_{k−1} and y_k; the noise estimate and the noise floor of
-    the scores; the plan takes r_k and the preview, and the TD filters r_k (not when
-    previewing); the network selects a unit; its prediction one dead time ahead enters the
-    sliding-mode law (ideal pump, or rate-limited pump, for the model's order) around r̄/k, or
-    around the model inverse of the smoothed plan with its target one dead time ahead; u_k is
-    clipped to the limits and the bumpless offset added
-    (:func:`~gluedose.controllers._protocol.bumpless_offset`).
-    """
-    base = q[Q_BANK]
-    qb = q[Q_QBANK]
-    pr = p[q[Q_REF] : q[Q_REF_END]]
-    xr = x[q[Q_XREF] : q[Q_XREF_END]]
-    start = x[X_STARTED] == 0.0
-    previewing = x[q[Q_PV]] > 0.0
-    gate = 0.0
-    if start:
-        x[X_STARTED] = 1.0
-        x[X_RBAR] = y
-        x[X_R0] = y
-        x[X_ACTIVE] = q[qb + QH_NOMINAL]
-        x[X_NCOUNT] = -2.0  # two residuals before the first second difference
-    else:
-        plant_advance(pr, xr, x[X_WREF])
-        step = x[X_STEP]
-        y_ref = plant_output(pr, xr)
-        if step > 0.0:
-            # gate = clip(|v_ref|/v_g − 1, 0, 1),  v_g = rate·|Δr|/τ1
-            if p[P_ORDER] == 2.0:
-                v_ref = p[P_REF_O + 2] * xr[0] + p[P_REF_O + 3] * xr[1]
-            else:
-                v_ref = (y_ref - x[X_YREF]) / p[P_DT]
-            gate = min(1.0, max(0.0, abs(v_ref) * p[P_TAU1] / (p[P_GATE] * step) - 1.0))
-        x[X_YREF] = y_ref
-    if previewing and not start:
-        gate = 1.0  # while previewing the network learns continuously (module docstring)
-    x[X_GATE] = gate
-    # residual filter as slow as the noise needs: time constant T_r·s, s = σ̂²/(σ̂² + floor)
-    #   α_r = 1/(1 + (T_r/h)·s)   (s = 0: the raw residual)
-    nvar = x[X_NVAR]
-    floor = (p[P_FLOOR] * x[X_STEP]) ** 2
-    share = nvar / (nvar + floor) if nvar > 0.0 else 0.0
-    alpha_r = 1.0 / (1.0 + p[P_RES_FILTER] * share)
-    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start, previewing)
-    if not start:
-        nominal = q[qb + QH_NOMINAL]
-        noise_update(p, x, x[q[unit_index(qb, nominal) + Q_XS] + S_RES])
-        # noise floor of the scores, forgotten like them: N̂ ← λ·N̂ + (1 − λ)·κ_f·σ̂², with
-        # κ_f = α_r/(2 − α_r) the variance of white noise through the residual filter
-        lam = 1.0 - gate * (1.0 - p[base])
-        kappa = alpha_r / (2.0 - alpha_r)
-        x[X_NFLOOR] = lam * x[X_NFLOOR] + (1.0 - lam) * kappa * x[X_NVAR]
-
-    # TD: setpoint filter; a step opens a transition. A previewed setpoint passes unfiltered:
-    # the law tracks the smoothed preview instead (preview_target), and nothing is a step.
-    plan_update(p, q, x, r, start)
-    if previewing:
-        rbar, jump = r, 0.0
-        x[X_TRANSITION] = 0.0  # a transition open before the preview began ends with it
-    else:
-        threshold = max(p[P_SP_THRESHOLD], p[P_SP_RELATIVE] * x[X_EXCURSION])
-        rbar, jump = setpoint_filter(x[X_RBAR], r, threshold, p[P_SP_ALPHA])
-    x[X_EXCURSION] = max(x[X_EXCURSION], abs(rbar - x[X_R0]))
-    if jump != 0.0:
-        x[X_DIR] = 1.0 if jump > 0.0 else -1.0
-        x[X_STEP] = abs(jump)
-        x[X_TRANSITION] = 1.0
-        x[X_OPENED] = 0.0
-    elif x[X_TRANSITION] != 0.0:
-        if gate > 0.0:
-            x[X_OPENED] = 1.0
-        elif x[X_OPENED] != 0.0:
-            x[X_TRANSITION] = 0.0
-    x[X_RBAR] = rbar
-    x[X_WREF] = (rbar - x[X_R0]) * p[P_REF_KINV]
-
-    # NN: which candidate plant the law acts for
-    a = int(x[X_ACTIVE])
-    a_before = a
-    if p[P_ADAPT] != 0.0:
-        step = x[X_STEP]
-        # noise band z²·(1 − λ)·σ̂² (log-likelihood ratio of a z-sigma event, bank docstring)
-        band = p[P_NOISE_Z] * p[P_NOISE_Z] * (1.0 - p[base]) * x[X_NVAR]
-        chosen = bank_select(
-            p,
-            q,
-            x,
-            base,
-            qb,
-            a,
-            x[X_TRANSITION] != 0.0,
-            x[X_DIR],
-            rbar,
-            p[P_TOLERANCE],
-            (p[P_FLOOR] * step) ** 2,
-            p[P_HYST] * step,
-            band,
-            x[X_NFLOOR],
-        )
-        if chosen != a:
-            x[X_SWITCHES] += 1.0
-            a = chosen
-            x[X_ACTIVE] = a
-    o = unit_offset(base, a)
-    yp, vp = bank_predict(p, q, x, base, qb, a)
-    d_hat = unit_disturbance(p, q, x, base, qb, a)
-
-    if previewing:
-        # model inverse of the smoothed preview one dead time θ_a ahead (plus h/2: the held
-        # input acts as a continuous one half a sample later), on the selected unit:
-        #   u_ff = (ÿd + a1·ẏd + a0·yd)/b   (first order: (ẏd + a0·yd)/b, a1 = 0)
-        # and the law's target at the prediction time θ_a: yd(θ_a), ẏd(θ_a)
-        h = p[P_DT]
-        yd, vd, ad = preview_target(p, q, x, p[o + U_THETA] + 0.5 * h)
-        if p[P_ORDER] == 2.0:
-            w_star = (ad + p[o + U_A1] * vd + p[o + U_A0] * yd) / p[o + U_B]
-        else:
-            w_star = (vd + p[o + U_A0] * yd) / p[o + U_B]
-        target = yd - 0.5 * h * vd
-        rate = vd - 0.5 * h * ad
-        # rate of u_ff (behind a rate limit the pump's rate is the law's plus this one)
-        same = x[X_PREVIEWED] != 0.0 and a == a_before
-        w_rate = (w_star - x[X_WSTAR]) / h if same else 0.0
-        x[q[Q_PV]] = 0.0  # consumed: a sample without a new preview has none
-    else:
-        w_star = rbar * p[o + U_KINV]
-        target = rbar
-        rate = 0.0
-        w_rate = 0.0
-    e1 = yp - target
-    e2 = vp - rate
-
-    # SMC on the time-optimal surface, in the input relative to the target's equilibrium
-    # (with a preview: relative to the feedforward u_ff, the error dynamics are the same):
-    #   w* = r̄/k or u_ff,  V± = u_plan± + d̂ − w*,  v0 = u_{k−1} + d̂ − w*,  u = w* + v − d̂
-    eps = p[P_V_EPS]
-    v_lo = min(p[P_ULO_PLAN] + d_hat - w_star, -eps)
-    v_hi = max(p[P_UHI_PLAN] + d_hat - w_star, eps)
-    v0 = x[X_U_APPLIED] + d_hat - w_star
-    m = o + U_MODES
-    mode = 0.0
-    if p[P_ORDER] == 2.0:
-        if math.isfinite(p[P_RATE]):
-            v, sigma, mode = rate_limited_law(
-                e1, e2, v0, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
-                p[P_RATE_PLAN], p[P_RATE], p[P_DT], p[P_C_T], p[P_K_S], p[P_K_SW],
-            )
-            if previewing and mode != 0.0:
-                # the law's rate is that of v = u + d̂ − u_ff: the pump's is it plus u̇_ff
-                w_pump = (v - v0) / p[P_DT] + w_rate
-                v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w_pump))
-        else:
-            v, sigma = surface_smc_law(
-                e1, e2, v_lo, v_hi, p[o + U_A0], p[o + U_A1], p[o + U_B], p, m,
-                p[P_C_T], p[P_K_S], p[P_K_SW],
-            )
-    elif math.isfinite(p[P_RATE]):
-        # first order behind a rate limit: the surface of (e1, ė1), input w = v̇ in ±R
-        #   ė1 = −a0·e1 + b·v0 (with a preview too: v0 is relative to u_ff)
-        e2 = -p[o + U_A0] * e1 + p[o + U_B] * v0
-        if previewing:
-            # the model's ẏp − ṙ_target with u_ff and the target taken h/2 apart (above)
-            e2 += 0.5 * p[P_DT] * w_rate * p[o + U_B]
-        w, sigma = surface_smc_law(
-            e1, e2, -p[P_RATE_PLAN], p[P_RATE_PLAN], 0.0, p[o + U_A0], p[o + U_B], p, m,
-            p[P_C_T], p[P_K_S], p[P_RATE],
-        )
-        # the pump's rate is the law's (that of v) plus the feedforward's, u̇_ff
-        v = v0 + p[P_DT] * min(p[P_RATE], max(-p[P_RATE], w + w_rate if previewing else w))
-        mode = 1.0
-    else:
-        v, sigma = first_order_law(e1, p[o + U_A0], p[o + U_B], p[P_C_T], p[P_K_SW])
-    u_law = w_star + v - d_hat
-    u = bumpless_offset(x, X_BUMP, min(p[P_UHI], max(p[P_ULO], u_law)), p[P_BUMP_DECAY])
-    x[X_YP] = yp
-    x[X_VP] = vp
-    x[X_SIGMA] = sigma
-    x[X_ULAW] = u_law
-    x[X_DHAT] = d_hat
-    x[X_MODE] = mode
-    x[X_PREVIEWED] = 1.0 if previewing else 0.0
-    x[X_TARGET] = target
-    x[X_TARGET_RATE] = rate
-    x[X_WSTAR] = w_star
-    x[X_U_APPLIED] = u
-    x[X_U_COMPUTED] = u
-    return u
-
+#: The kind's own names and those its tests and documentation import from here (the kernels
+#: and layout live in the private modules named in the module docstring).
+__all__ = [
+    "P_NOISE",
+    "Q_HIST",
+    "Q_HIST_N",
+    "X_HIST_HEAD",
+    "X_NCOUNT",
+    "X_NVAR",
+    "X_PLAN_FILLED",
+    "build_improved",
+    "improved_signals",
+    "improved_update",
+    "noise_update",
+    "plan_update",
+    "preview_target",
+    "reduced_model",
+    "setpoint_filter",
+]
 
 # ---- defaults (tuning rules, module docstring) -----------------------------------------------
 BANDWIDTH_TIMES_DEAD_TIME = 2.0
@@ -933,61 +551,3 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
         signals=lambda state: improved_signals(pvec, qvec, state),
         preview=(x_pv, capacity),
     )
-
-
-def improved_signals(p: np.ndarray, q: np.ndarray, state: np.ndarray) -> dict[str, Any]:
-    """Decode a state snapshot of an ``improved`` controller into named internal signals.
-
-    ``controller.signals()`` calls this; the controller's ``spec.params`` and
-    ``spec.offsets`` are ``p`` and ``q``.
-
-    Parameters
-    ----------
-    p, q : numpy.ndarray
-        The controller's parameters and integer offsets.
-    state : numpy.ndarray
-        A snapshot (``KernelController.state``) taken after an ``update``.
-
-    Returns
-    -------
-    dict
-        ``r_bar`` (TD output), ``y_pred`` and ``ydot_pred`` (prediction one dead time ahead),
-        ``sigma``, ``u_law`` (before the clip), ``d_hat`` (active unit), ``gate``,
-        ``transition``, ``active`` (unit index), ``active_factors`` (g, c, t), ``switches``,
-        ``scores`` (J of every unit), ``noise_std`` (σ̂), ``noise_floor`` (N̂ of the scores),
-        ``law`` (``"rate-limited"`` or ``"ideal"``: which surface acted), ``bumpless_offset``,
-        ``previewed`` (whether the law tracked a previewed setpoint), ``target`` and
-        ``target_rate`` (what the law drives ŷp and dŷp/dt to: r̄ and 0, or the smoothed plan
-        one dead time ahead), ``u_ff`` (the input the law acts around: r̄/k, or the model
-        inverse of the plan), ``plan_horizon`` (future samples the plan holds).
-    """
-    base, qb = int(q[Q_BANK]), int(q[Q_QBANK])
-    nu = int(q[qb + QH_N])
-    a = int(state[X_ACTIVE])
-    scores = []
-    for j in range(nu):
-        scores.append(float(state[int(q[int(unit_index(qb, j)) + Q_XS]) + S_J]))
-    off = int(unit_offset(base, a))
-    return {
-        "r_bar": float(state[X_RBAR]),
-        "y_pred": float(state[X_YP]),
-        "ydot_pred": float(state[X_VP]),
-        "sigma": float(state[X_SIGMA]),
-        "u_law": float(state[X_ULAW]),
-        "d_hat": float(state[X_DHAT]),
-        "gate": float(state[X_GATE]),
-        "transition": bool(state[X_TRANSITION]),
-        "active": a,
-        "active_factors": tuple(float(v) for v in p[off + U_FACTORS : off + U_FACTORS + 3]),
-        "switches": int(state[X_SWITCHES]),
-        "scores": scores,
-        "noise_std": math.sqrt(max(float(state[X_NVAR]), 0.0)),
-        "noise_floor": float(state[X_NFLOOR]),
-        "law": "rate-limited" if state[X_MODE] != 0.0 else "ideal",
-        "bumpless_offset": float(state[X_BUMP]),
-        "previewed": bool(state[X_PREVIEWED]),
-        "target": float(state[X_TARGET]),
-        "target_rate": float(state[X_TARGET_RATE]),
-        "u_ff": float(state[X_WSTAR]),
-        "plan_horizon": int(state[X_PLAN_FILLED]),
-    }
