@@ -143,24 +143,16 @@ def noise_update(p: np.ndarray, x: np.ndarray, res: float) -> None:
 
 
 @kernel
-def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: float) -> float:
-    """One sample of kind ``improved`` (:mod:`gluedose.controllers.kinds.improved`); return u_k.
+def _learning_gate(
+    p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, start: bool, previewing: bool
+) -> float:
+    """The learning gate in [0, 1] from the reference model's rate (1 while previewing).
 
-    Order: the learning gate from the reference model (1 while previewing); every unit of the
-    bank advances with the applied u_{k−1} and y_k; the noise estimate and the noise floor of
-    the scores; the plan takes r_k and the preview, and the TD filters r_k (not when
-    previewing); the network selects a unit; its prediction one dead time ahead enters the
-    sliding-mode law (ideal pump, or rate-limited pump, for the model's order) around r̄/k, or
-    around the model inverse of the smoothed plan with its target one dead time ahead; u_k is
-    clipped to the limits and the bumpless offset added
-    (:func:`~gluedose.controllers._protocol.bumpless_offset`).
+    The first sample sets the initial state instead (gate 0).
     """
-    base = q[Q_BANK]
     qb = q[Q_QBANK]
     pr = p[q[Q_REF] : q[Q_REF_END]]
     xr = x[q[Q_XREF] : q[Q_XREF_END]]
-    start = x[X_STARTED] == 0.0
-    previewing = x[q[Q_PV]] > 0.0
     gate = 0.0
     if start:
         x[X_STARTED] = 1.0
@@ -183,22 +175,15 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
     if previewing and not start:
         gate = 1.0  # while previewing the network learns continuously (kind docstring, item 8)
     x[X_GATE] = gate
-    # residual filter as slow as the noise needs: time constant T_r·s, s = σ̂²/(σ̂² + floor)
-    #   α_r = 1/(1 + (T_r/h)·s)   (s = 0: the raw residual)
-    nvar = x[X_NVAR]
-    floor = (p[P_FLOOR] * x[X_STEP]) ** 2
-    share = nvar / (nvar + floor) if nvar > 0.0 else 0.0
-    alpha_r = 1.0 / (1.0 + p[P_RES_FILTER] * share)
-    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start, previewing)
-    if not start:
-        nominal = q[qb + QH_NOMINAL]
-        noise_update(p, x, x[q[unit_index(qb, nominal) + Q_XS] + S_RES])
-        # noise floor of the scores, forgotten like them: N̂ ← λ·N̂ + (1 − λ)·κ_f·σ̂², with
-        # κ_f = α_r/(2 − α_r) the variance of white noise through the residual filter
-        lam = 1.0 - gate * (1.0 - p[base])
-        kappa = alpha_r / (2.0 - alpha_r)
-        x[X_NFLOOR] = lam * x[X_NFLOOR] + (1.0 - lam) * kappa * x[X_NVAR]
+    return gate
 
+
+@kernel
+def _setpoint(
+    p: np.ndarray, q: np.ndarray, x: np.ndarray, r: float, gate: float, start: bool,
+    previewing: bool,
+) -> float:
+    """The plan and the TD take r_k; a setpoint step opens a transition. Returns r̄."""
     # TD: setpoint filter; a step opens a transition. A previewed setpoint passes unfiltered:
     # the law tracks the smoothed preview instead (preview_target), and nothing is a step.
     plan_update(p, q, x, r, start)
@@ -221,7 +206,14 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
             x[X_TRANSITION] = 0.0
     x[X_RBAR] = rbar
     x[X_WREF] = (rbar - x[X_R0]) * p[P_REF_KINV]
+    return rbar
 
+
+@kernel
+def _select_unit(p: np.ndarray, q: np.ndarray, x: np.ndarray, rbar: float) -> tuple[int, int]:
+    """The unit the law acts for now, and the one it acted for before (the network's choice)."""
+    base = q[Q_BANK]
+    qb = q[Q_QBANK]
     # NN: which candidate plant the law acts for
     a = int(x[X_ACTIVE])
     a_before = a
@@ -249,10 +241,19 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
             x[X_SWITCHES] += 1.0
             a = chosen
             x[X_ACTIVE] = a
-    o = unit_offset(base, a)
-    yp, vp = bank_predict(p, q, x, base, qb, a)
-    d_hat = unit_disturbance(p, q, x, base, qb, a)
+    return a, a_before
 
+
+@kernel
+def _law_target(
+    p: np.ndarray, q: np.ndarray, x: np.ndarray, o: int, a: int, a_before: int, rbar: float,
+    previewing: bool,
+) -> tuple[float, float, float, float]:
+    """(w*, target, its rate, rate of u_ff) of the law for unit ``a`` (parameters at ``o``).
+
+    The target (and its rate) is what the law drives the unit's prediction to; w* the input it
+    acts around: r̄/k, or with a preview the model inverse u_ff of the smoothed plan.
+    """
     if previewing:
         # model inverse of the smoothed preview one dead time θ_a ahead (plus h/2: the held
         # input acts as a continuous one half a sample later), on the selected unit:
@@ -275,9 +276,15 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
         target = rbar
         rate = 0.0
         w_rate = 0.0
-    e1 = yp - target
-    e2 = vp - rate
+    return w_star, target, rate, w_rate
 
+
+@kernel
+def _smc_law(
+    p: np.ndarray, x: np.ndarray, o: int, e1: float, e2: float, d_hat: float, w_star: float,
+    w_rate: float, previewing: bool,
+) -> tuple[float, float, float]:
+    """(v, σ, mode): the sliding-mode law of the model's order for the errors (e1, e2)."""
     # SMC on the time-optimal surface, in the input relative to the target's equilibrium
     # (with a preview: relative to the feedforward u_ff, the error dynamics are the same):
     #   w* = r̄/k or u_ff,  V± = u_plan± + d̂ − w*,  v0 = u_{k−1} + d̂ − w*,  u = w* + v − d̂
@@ -318,6 +325,52 @@ def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: fl
         mode = 1.0
     else:
         v, sigma = first_order_law(e1, p[o + U_A0], p[o + U_B], p[P_C_T], p[P_K_SW])
+    return v, sigma, mode
+
+
+@kernel
+def improved_update(p: np.ndarray, q: np.ndarray, x: np.ndarray, y: float, r: float) -> float:
+    """One sample of kind ``improved`` (:mod:`gluedose.controllers.kinds.improved`); return u_k.
+
+    Order: the learning gate from the reference model (1 while previewing); every unit of the
+    bank advances with the applied u_{k−1} and y_k; the noise estimate and the noise floor of
+    the scores; the plan takes r_k and the preview, and the TD filters r_k (not when
+    previewing); the network selects a unit; its prediction one dead time ahead enters the
+    sliding-mode law (ideal pump, or rate-limited pump, for the model's order) around r̄/k, or
+    around the model inverse of the smoothed plan with its target one dead time ahead; u_k is
+    clipped to the limits and the bumpless offset added
+    (:func:`~gluedose.controllers._protocol.bumpless_offset`).
+    """
+    base = q[Q_BANK]
+    qb = q[Q_QBANK]
+    start = x[X_STARTED] == 0.0
+    previewing = x[q[Q_PV]] > 0.0
+    gate = _learning_gate(p, q, x, y, start, previewing)
+    # residual filter as slow as the noise needs: time constant T_r·s, s = σ̂²/(σ̂² + floor)
+    #   α_r = 1/(1 + (T_r/h)·s)   (s = 0: the raw residual)
+    nvar = x[X_NVAR]
+    floor = (p[P_FLOOR] * x[X_STEP]) ** 2
+    share = nvar / (nvar + floor) if nvar > 0.0 else 0.0
+    alpha_r = 1.0 / (1.0 + p[P_RES_FILTER] * share)
+    bank_observe(p, q, x, base, qb, y, x[X_U_APPLIED], gate, alpha_r, start, previewing)
+    if not start:
+        nominal = q[qb + QH_NOMINAL]
+        noise_update(p, x, x[q[unit_index(qb, nominal) + Q_XS] + S_RES])
+        # noise floor of the scores, forgotten like them: N̂ ← λ·N̂ + (1 − λ)·κ_f·σ̂², with
+        # κ_f = α_r/(2 − α_r) the variance of white noise through the residual filter
+        lam = 1.0 - gate * (1.0 - p[base])
+        kappa = alpha_r / (2.0 - alpha_r)
+        x[X_NFLOOR] = lam * x[X_NFLOOR] + (1.0 - lam) * kappa * x[X_NVAR]
+
+    rbar = _setpoint(p, q, x, r, gate, start, previewing)
+    a, a_before = _select_unit(p, q, x, rbar)
+    o = unit_offset(base, a)
+    yp, vp = bank_predict(p, q, x, base, qb, a)
+    d_hat = unit_disturbance(p, q, x, base, qb, a)
+    w_star, target, rate, w_rate = _law_target(p, q, x, o, a, a_before, rbar, previewing)
+    e1 = yp - target
+    e2 = vp - rate
+    v, sigma, mode = _smc_law(p, x, o, e1, e2, d_hat, w_star, w_rate, previewing)
     u_law = w_star + v - d_hat
     u = bumpless_offset(x, X_BUMP, min(p[P_UHI], max(p[P_ULO], u_law)), p[P_BUMP_DECAY])
     x[X_YP] = yp

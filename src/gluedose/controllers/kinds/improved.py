@@ -134,6 +134,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -201,7 +202,7 @@ from gluedose.controllers._protocol import ControllerSpec, bumpless_decay
 from gluedose.controllers._registry import DesignContext, ParamReader, register_kind
 from gluedose.controllers._simc import split_lags
 from gluedose.errors import ConfigError
-from gluedose.plants import LinearModel, discretise, is_real_pole
+from gluedose.plants import DiscretePlant, LinearModel, discretise, is_real_pole
 
 #: The kind's own names and those its tests and documentation import from here (the kernels
 #: and layout live in the private modules named in the module docstring).
@@ -342,20 +343,69 @@ def _limits(ctx: DesignContext, margin: float) -> tuple[float, float]:
     return ctx.u_min + margin * span, ctx.u_max - margin * span
 
 
-@register_kind(
-    "improved",
-    "time-optimal sliding surface within the pump limits (and its rate limit) + candidate-plant "
-    "NN observer with delayed input and prediction + setpoint TD",
-    update=improved_update,
-)
-def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerSpec:
-    """Spec of kind ``improved``; every default follows a rule of the module docstring."""
+#: The rule of every default, as ``parameters["rules"]`` reports it (the docs render them).
+RULES: dict[str, str] = {
+    "bandwidth": "2/θ (θ >= 20·dt)",
+    "observer_bandwidth": "1·bandwidth",
+    "preview_observer_bandwidth": "0.5·bandwidth (while a setpoint is previewed)",
+    "tail_rate": "2·bandwidth",
+    "reaching_rate": "1·bandwidth",
+    "plan/clip margins": "3 % / 1 % of the pump range; the plan uses (1 − 3 %) of the "
+    "rate limit",
+    "setpoint_threshold": "1 % of the output range k·(u_max − u_min); without pump limits "
+    "5 % of the largest setpoint excursion so far",
+    "setpoint_filter_time": "τ1 (1/|p| of the slowest non-zero pole)",
+    "nn_units": "gain ±20 % (3), lags ±20 % (5), dead time ±30 % (5) around the model",
+    "nn_memory": "τ1",
+    "nn_consistency": "J_j − min J <= nn_tolerance·(min J − N̂)₊ + (5e-4·|Δr|)² "
+    "+ z²·(1 − λ)·σ̂²",
+    "nn_hysteresis": "5e-3·|Δr|",
+    "nn_gate": "|dy_ref/dt| > 0.05·|Δr|/τ1 (nominal lags, dead time 0.7·θ)",
+    "measurement_noise": "estimated online from the second differences of the nominal "
+    "unit's residual (memory τ1), unless given",
+    "preview_smoothing": "1/bandwidth (σ of the Gaussian smoother of a previewed setpoint)",
+    "preview_memory": "preview_smoothing/2 (forgetting time of the plan's forecast mean)",
+    "preview_window": "4·preview_smoothing either side",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class _Settings:
+    """The ``[controller]`` parameters of kind ``improved``, every default resolved."""
+
+    omega: float
+    omega_o: float
+    omega_p: float
+    c_t: float
+    k_s: float
+    plan_margin: float
+    clip_margin: float
+    threshold: float
+    t_f: float
+    adapt: bool
+    nn_span: tuple[float, ...]
+    npts: list[int]
+    memory: float
+    tolerance: float
+    noise_z: float
+    t_r: float
+    disturbance_model: str
+    noise_given: bool
+    noise: float
+    rate: float | None
+    pv_sigma: float
+    pv_memory: float
+
+
+def _settings(params: Mapping[str, Any], ctx: DesignContext, model: LinearModel,
+              out_span: float) -> _Settings:
+    """Read ``params`` with the defaults of the rules (module docstring); ConfigError if bad.
+
+    ``out_span``: the output range the pump spans (the setpoint threshold's scale).
+    """
     rd = ParamReader("improved", params)
-    model, model_class = reduced_model(ctx.model)
-    theta = model.dead_time
     tau1 = model.dominant_time
-    h = ctx.dt
-    theta_eff = max(theta, MIN_DEAD_TIME_SAMPLES * h)
+    theta_eff = max(model.dead_time, MIN_DEAD_TIME_SAMPLES * ctx.dt)
     omega = rd.positive("bandwidth", BANDWIDTH_TIMES_DEAD_TIME / theta_eff)
     omega_o = rd.positive("observer_bandwidth", OBSERVER_PER_BANDWIDTH * omega)
     omega_p = rd.positive("preview_observer_bandwidth", PREVIEW_OBSERVER_PER_BANDWIDTH * omega)
@@ -368,13 +418,7 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
             "[controller] (kind 'improved') needs 0 <= clip_margin <= plan_margin < 0.5, got "
             f"clip_margin={clip_margin!r}, plan_margin={plan_margin!r}"
         )
-    n, a0, a1, b = phase_coefficients(model)
-    kinv = a0 / b
-    span = ctx.u_max - ctx.u_min
-    bounded = math.isfinite(span)
-    # output range of the pump: k·span, or for an integrating model kv·span·τ1 (kv = b/a1 or b)
-    kv = b / a1 if n == 2 else b
-    out_span = span / kinv if kinv > 0.0 else kv * span * tau1
+    bounded = math.isfinite(ctx.u_max - ctx.u_min)
     threshold = rd.number(
         "setpoint_threshold", SETPOINT_THRESHOLD * out_span if bounded else 0.0
     )
@@ -410,22 +454,90 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     if any(v != int(v) for v in points):
         raise ConfigError(f"[controller].nn_points must be whole numbers, got {list(points)}")
     npts = [int(v) for v in points]
-    if theta == 0.0:
+    if model.dead_time == 0.0:
         npts[2] = 1  # no dead time: every delay factor gives the same unit
-    factors = bank_grid((nn_span[0], nn_span[1], nn_span[2]), (npts[0], npts[1], npts[2]))
-    if not adapt:
-        factors = [(1.0, 1.0, 1.0)]
+    return _Settings(omega, omega_o, omega_p, c_t, k_s, plan_margin, clip_margin, threshold,
+                     t_f, adapt, nn_span, npts, memory, tolerance, noise_z, t_r,
+                     disturbance_model, noise_given, noise, rate, pv_sigma, pv_memory)
 
-    ulo_plan, uhi_plan = _limits(ctx, plan_margin)
-    ulo, uhi = _limits(ctx, clip_margin)
-    # reference model (the learning gate): nominal lags, the shortest candidate dead time
-    t_min = min(f[2] for f in factors)
-    ref_model = _reference_model(model, tau1, theta * t_min)
+
+def _header(s: _Settings, ctx: DesignContext, relative_threshold: bool, tau1: float,
+            order: int, ref_model: LinearModel, ref_o: np.ndarray, width: float) -> np.ndarray:
+    """The parameter vector's header ``P_*`` (:mod:`gluedose.controllers._improved_layout`)."""
+    h = ctx.dt
+    span = ctx.u_max - ctx.u_min
+    bounded = math.isfinite(span)
+    ulo_plan, uhi_plan = _limits(ctx, s.plan_margin)
+    ulo, uhi = _limits(ctx, s.clip_margin)
+    head = np.zeros(P_SIZE)
+    head[P_DT] = h
+    head[[P_ULO_PLAN, P_UHI_PLAN, P_ULO, P_UHI]] = ulo_plan, uhi_plan, ulo, uhi
+    head[P_V_EPS] = 1e-3 * span if bounded else 1e-6
+    head[P_K_SW] = span if bounded else math.inf
+    head[[P_C_T, P_K_S]] = s.c_t, s.k_s
+    head[P_SP_THRESHOLD] = s.threshold
+    if relative_threshold:
+        head[P_SP_RELATIVE] = SETPOINT_THRESHOLD_UNBOUNDED
+    head[P_SP_ALPHA] = -math.expm1(-h / s.t_f)
+    head[[P_TOLERANCE, P_FLOOR, P_HYST, P_GATE]] = s.tolerance, NN_FLOOR, NN_HYSTERESIS, NN_GATE
+    head[P_TAU1] = tau1
+    head[P_ADAPT] = 1.0 if s.adapt else 0.0
+    head[P_REF_O : P_REF_O + 4] = ref_o.ravel()
+    head[P_REF_KINV] = 1.0 / ref_model.dc_gain
+    head[P_BUMP_DECAY] = bumpless_decay(ctx.bumpless_time, h)
+    head[P_ORDER] = float(order)
+    head[P_RATE] = math.inf if s.rate is None else s.rate
+    head[P_RATE_PLAN] = math.inf if s.rate is None else s.rate * (1.0 - s.plan_margin)
+    head[P_NOISE] = s.noise if s.noise_given else -1.0
+    head[P_NOISE_LAMBDA] = math.exp(-h / s.memory)
+    head[P_NOISE_Z] = s.noise_z
+    head[P_RES_FILTER] = s.t_r / h
+    head[P_PV_SIGMA] = s.pv_sigma
+    head[P_PV_WIDTH] = width
+    head[P_PV_BETA] = -math.expm1(-h / s.pv_memory) if s.pv_memory > 0.0 else 1.0
+    return head
+
+
+def _gate_reference(model: LinearModel, tau1: float, t_min: float,
+                    h: float) -> tuple[LinearModel, DiscretePlant, np.ndarray]:
+    """The learning gate's reference model, discretised, and its O = [C; CA] (2×2, padded).
+
+    Nominal lags and the shortest candidate dead time (factor ``t_min``).
+    """
+    ref_model = _reference_model(model, tau1, model.dead_time * t_min)
     ref = discretise(ref_model, h)
     a_ss, _, c_ss, _ = tf2ss(np.asarray(ref_model.num), np.asarray(ref_model.den))
     ref_o = np.zeros((2, 2))
     ref_o[0, : a_ss.shape[0]] = c_ss[0]
     ref_o[1, : a_ss.shape[0]] = (c_ss @ a_ss)[0]
+    return ref_model, ref, ref_o
+
+
+@register_kind(
+    "improved",
+    "time-optimal sliding surface within the pump limits (and its rate limit) + candidate-plant "
+    "NN observer with delayed input and prediction + setpoint TD",
+    update=improved_update,
+)
+def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerSpec:
+    """Spec of kind ``improved``; every default follows a rule of the module docstring."""
+    model, model_class = reduced_model(ctx.model)
+    theta = model.dead_time
+    tau1 = model.dominant_time
+    h = ctx.dt
+    n, a0, a1, b = phase_coefficients(model)
+    kinv = a0 / b
+    span = ctx.u_max - ctx.u_min
+    # output range of the pump: k·span, or for an integrating model kv·span·τ1 (kv = b/a1 or b)
+    kv = b / a1 if n == 2 else b
+    out_span = span / kinv if kinv > 0.0 else kv * span * tau1
+    s = _settings(params, ctx, model, out_span)
+    npts = s.npts
+    factors = bank_grid((s.nn_span[0], s.nn_span[1], s.nn_span[2]), (npts[0], npts[1], npts[2]))
+    if not s.adapt:
+        factors = [(1.0, 1.0, 1.0)]
+    t_min = min(f[2] for f in factors)
+    ref_model, ref, ref_o = _gate_reference(model, tau1, t_min, h)
 
     x_ref = X_HEAD
     x_bank = x_ref + ref.state_size
@@ -434,48 +546,24 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     bank = bank_design(
         model=model,
         dt=h,
-        omega_o=omega_o,
-        omega_p=omega_p,
-        memory=memory,
-        zero_floor=ZERO_FLOOR_PER_BANDWIDTH * omega,
-        ramp=disturbance_model == "ramp",
+        omega_o=s.omega_o,
+        omega_p=s.omega_p,
+        memory=s.memory,
+        zero_floor=ZERO_FLOOR_PER_BANDWIDTH * s.omega,
+        ramp=s.disturbance_model == "ramp",
         factors=factors,
         p_base=p_bank,
         x_base=x_bank,
     )
-    head = np.zeros(P_SIZE)
-    head[P_DT] = h
-    head[[P_ULO_PLAN, P_UHI_PLAN, P_ULO, P_UHI]] = ulo_plan, uhi_plan, ulo, uhi
-    head[P_V_EPS] = 1e-3 * span if bounded else 1e-6
-    head[P_K_SW] = span if bounded else math.inf
-    head[[P_C_T, P_K_S]] = c_t, k_s
-    head[P_SP_THRESHOLD] = threshold
-    if not bounded and "setpoint_threshold" not in params:
-        head[P_SP_RELATIVE] = SETPOINT_THRESHOLD_UNBOUNDED
-    head[P_SP_ALPHA] = -math.expm1(-h / t_f)
-    head[[P_TOLERANCE, P_FLOOR, P_HYST, P_GATE]] = tolerance, NN_FLOOR, NN_HYSTERESIS, NN_GATE
-    head[P_TAU1] = tau1
-    head[P_ADAPT] = 1.0 if adapt else 0.0
-    head[P_REF_O : P_REF_O + 4] = ref_o.ravel()
-    head[P_REF_KINV] = 1.0 / ref_model.dc_gain
-    head[P_BUMP_DECAY] = bumpless_decay(ctx.bumpless_time, h)
-    head[P_ORDER] = float(n)
-    head[P_RATE] = math.inf if rate is None else rate
-    head[P_RATE_PLAN] = math.inf if rate is None else rate * (1.0 - plan_margin)
-    head[P_NOISE] = noise if noise_given else -1.0
-    head[P_NOISE_LAMBDA] = math.exp(-h / memory)
-    head[P_NOISE_Z] = noise_z
-    head[P_RES_FILTER] = t_r / h
     # preview: the smoother's window reaches W = 4σ_s around the longest candidate dead time
     # ahead, and W − (shortest dead time) into the past
-    width = PREVIEW_WINDOW_SIGMAS * pv_sigma
-    head[P_PV_SIGMA] = pv_sigma
-    head[P_PV_WIDTH] = width
+    width = PREVIEW_WINDOW_SIGMAS * s.pv_sigma
+    relative = not math.isfinite(span) and "setpoint_threshold" not in params
+    head = _header(s, ctx, relative, tau1, n, ref_model, ref_o, width)
     theta_max = theta * max(f[2] for f in factors)
     capacity = math.ceil((theta_max + 0.5 * h + width) / h) + 1
     past = max(1, math.ceil((width - theta * t_min) / h) + 1)
     n_hist = past + capacity + 1
-    head[P_PV_BETA] = -math.expm1(-h / pv_memory) if pv_memory > 0.0 else 1.0
     x_pv = x_bank + bank.state_size
     x_hist = x_pv + 1 + capacity
     pvec = np.concatenate([head, ref.params, bank.params])
@@ -485,62 +573,41 @@ def build_improved(params: Mapping[str, Any], ctx: DesignContext) -> ControllerS
     qhead[Q_QBANK] = Q_SIZE
     qhead[[Q_PV, Q_HIST, Q_HIST_N, Q_HIST_PAST]] = x_pv, x_hist, n_hist, past
     qvec = np.concatenate([qhead, bank.offsets])
+    rate = s.rate
     used: dict[str, Any] = {
         "model_class": model_class,
         "reduced_model": {
             "num": list(model.num), "den": list(model.den), "dead_time": theta,
             "order": n, "dominant_time": tau1,
         },
-        "bandwidth": omega,
-        "observer_bandwidth": omega_o,
-        "preview_observer_bandwidth": omega_p,
-        "tail_rate": c_t,
-        "reaching_rate": k_s,
+        "bandwidth": s.omega,
+        "observer_bandwidth": s.omega_o,
+        "preview_observer_bandwidth": s.omega_p,
+        "tail_rate": s.c_t,
+        "reaching_rate": s.k_s,
         "rate_max": rate,
-        "rate_plan": None if rate is None else rate * (1.0 - plan_margin),
-        "rules": {
-            "bandwidth": "2/θ (θ >= 20·dt)",
-            "observer_bandwidth": "1·bandwidth",
-            "preview_observer_bandwidth": "0.5·bandwidth (while a setpoint is previewed)",
-            "tail_rate": "2·bandwidth",
-            "reaching_rate": "1·bandwidth",
-            "plan/clip margins": "3 % / 1 % of the pump range; the plan uses (1 − 3 %) of the "
-            "rate limit",
-            "setpoint_threshold": "1 % of the output range k·(u_max − u_min); without pump limits "
-            "5 % of the largest setpoint excursion so far",
-            "setpoint_filter_time": "τ1 (1/|p| of the slowest non-zero pole)",
-            "nn_units": "gain ±20 % (3), lags ±20 % (5), dead time ±30 % (5) around the model",
-            "nn_memory": "τ1",
-            "nn_consistency": "J_j − min J <= nn_tolerance·(min J − N̂)₊ + (5e-4·|Δr|)² "
-            "+ z²·(1 − λ)·σ̂²",
-            "nn_hysteresis": "5e-3·|Δr|",
-            "nn_gate": "|dy_ref/dt| > 0.05·|Δr|/τ1 (nominal lags, dead time 0.7·θ)",
-            "measurement_noise": "estimated online from the second differences of the nominal "
-            "unit's residual (memory τ1), unless given",
-            "preview_smoothing": "1/bandwidth (σ of the Gaussian smoother of a previewed setpoint)",
-            "preview_memory": "preview_smoothing/2 (forgetting time of the plan's forecast mean)",
-            "preview_window": "4·preview_smoothing either side",
-        },
-        "plan_margin": plan_margin,
-        "clip_margin": clip_margin,
-        "plan_limits": [ulo_plan, uhi_plan],
-        "output_limits": [ulo, uhi],
+        "rate_plan": None if rate is None else rate * (1.0 - s.plan_margin),
+        "rules": dict(RULES),
+        "plan_margin": s.plan_margin,
+        "clip_margin": s.clip_margin,
+        "plan_limits": list(_limits(ctx, s.plan_margin)),
+        "output_limits": list(_limits(ctx, s.clip_margin)),
         "switching_gain": head[P_K_SW],
-        "setpoint_threshold": threshold,
-        "setpoint_filter_time": t_f,
-        "nn": adapt,
-        "nn_span": list(nn_span),
+        "setpoint_threshold": s.threshold,
+        "setpoint_filter_time": s.t_f,
+        "nn": s.adapt,
+        "nn_span": list(s.nn_span),
         "nn_points": npts,
-        "nn_memory": memory,
-        "nn_tolerance": tolerance,
-        "nn_noise_z": noise_z,
-        "disturbance_model": disturbance_model,
-        "residual_filter_time": t_r,
-        "measurement_noise": noise if noise_given else "estimated",
+        "nn_memory": s.memory,
+        "nn_tolerance": s.tolerance,
+        "nn_noise_z": s.noise_z,
+        "disturbance_model": s.disturbance_model,
+        "residual_filter_time": s.t_r,
+        "measurement_noise": s.noise if s.noise_given else "estimated",
         "nn_units": [list(f) for f in bank.factors],
         "bumpless_fade_time": ctx.bumpless_time,
-        "preview_smoothing": pv_sigma,
-        "preview_memory": pv_memory,
+        "preview_smoothing": s.pv_sigma,
+        "preview_memory": s.pv_memory,
         "preview_window": width,
         "preview_capacity": capacity,
         **{f"nn_{key}": value for key, value in bank.report.items()},
