@@ -173,3 +173,22 @@ def test_a_crash_of_the_loop_still_writes_the_safe_output(tmp_path):
                     "readback after 1 attempt")
     assert twin_pump["before"] != 0.0
     assert twin_pump["io"].twin.pump == 0.0
+
+
+def test_a_long_lockstep_run_bounds_its_servo_record(tmp_path, monkeypatch):
+    """Past SERVO_RECORD_S the servo record is the first stretch's (memory bounded), said so."""
+    import gluedose.runtime._runner as runner
+
+    monkeypatch.setattr(runner, "SERVO_RECORD_S", 60.0)
+    sc = load_scenario("plant-scale").override("run.duration", 150.0)
+    s = build_settings("plant-scale", controller="pi-simc", clock="lockstep", duration=150.0,
+                       out=str(tmp_path))
+    summary = run(s)
+    servo = simulate(sc.override("run.duration", 60.0), "pi-simc", servo=True)
+    expected = compute_metrics(simulate(sc, "pi-simc"), servo)
+    assert summary["metrics"]["overshoot_pct"] == pytest.approx(expected["overshoot_pct"])
+    assert summary["metrics"]["iae"] == pytest.approx(expected["iae"], rel=1e-9)
+    assert summary["figures"]["servo"].startswith("the first 60 s")
+    full = compute_metrics(simulate(sc, "pi-simc"), simulate(sc, "pi-simc", servo=True))
+    assert full["settling_time"] != expected["settling_time"] or \
+        full["overshoot_pct"] != expected["overshoot_pct"]  # the bound is visible here

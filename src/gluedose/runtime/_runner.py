@@ -73,6 +73,18 @@ def _plant_io(s: RunSettings, twin_url: str | None) -> PlantIO:
     return a.make(s.plant, host, port, s.tags[a.table], s.io_timeout)
 
 
+#: The longest clean servo run a lockstep summary simulates [plant s]: its whole-run arrays are
+#: the one thing of a run that grows with its length, so a longer run's servo record (overshoot,
+#: settling time, the verdict's servo check) is that of its first hour — equal to simulate's for
+#: runs up to an hour; the profile repeats after that. The summary's ``figures.servo`` says so.
+SERVO_RECORD_S = 3600.0
+
+
+def _servo_samples(n: int, period: float) -> int:
+    """Samples of the lockstep summary's servo run for a run of ``n`` samples."""
+    return min(n, max(2, round(SERVO_RECORD_S / period)))
+
+
 def _metrics(loop: LoopRun, s: RunSettings) -> tuple[dict[str, Any], bool]:
     """The summary's metrics record and whether its level measures are exact."""
     m = loop.measures()
@@ -80,7 +92,8 @@ def _metrics(loop: LoopRun, s: RunSettings) -> tuple[dict[str, Any], bool]:
     if s.clock == "lockstep" and m.n >= 2:
         from gluedose.simulation import simulate
 
-        sc = s.scenario.override("run.duration", m.n * s.period)  # the run's own length
+        n_servo = _servo_samples(m.n, s.period)
+        sc = s.scenario.override("run.duration", n_servo * s.period)  # the run's own length
         if s.period != s.scenario.run.dt:
             sc = sc.override("run.dt", s.period)
         servo = simulate(sc, s.kind, loop.params, servo=True)
@@ -113,6 +126,9 @@ def summarise(loop: LoopRun, scheduler: FixedRateScheduler, s: RunSettings, *, w
                            "(a quantile sketch); max exact",
             "metrics": "exact" if exact else "level measures (late_error, verdict) estimated: "
                        "a level's staircase was thinned",
+            "servo": None if s.clock != "lockstep" else
+            "the whole run's clean servo run" if _servo_samples(loop.rows, s.period) >= loop.rows
+            else f"the first {SERVO_RECORD_S:g} s of the clean servo run (bounded memory)",
         },
         "skipped_periods": scheduler.stats.skipped,
         "late_samples": loop.block.late_samples,
