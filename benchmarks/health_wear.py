@@ -13,6 +13,17 @@
    (target: 0) and the estimates' spread.
 
 Writes OUT/health_wear.json and prints it; the wall time of each run is part of the record.
+
+Measured 2026-12-24 on the shared 2-core machine (load average ≈ 16):
+
+* wearing, 6 h at the scenario's period (10 ms, 2.16 M periods; 3571 s wall, 516 s CPU):
+  ``health:gain`` raised 608 s after the crossing (at −10.4 %), ``health:dead_time`` 761 s
+  after; none before. Largest error of any valid estimate against the twin's value at its
+  instant: gain 0.35 %, dead time 0.033 s (latest: gain 0.8805 ± 0.0047 for 0.8803, dead time
+  4.907 ± 0.013 s for 4.927 s). That run (before the alarms' deadband) also let
+  ``health:gain`` return once (at 18711 s, re-raised at 18998 s); the deadband holds it now.
+* healthy, 24 h at a period of 0.1 s (864 000 periods; 2411 s wall, 306 s CPU): 0 health
+  alarms; largest error: gain 0.26 %, dead time 0.017 s.
 """
 
 from __future__ import annotations

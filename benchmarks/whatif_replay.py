@@ -11,6 +11,11 @@
    predicted IAE, overshoot and TV(u) against B's measured ones over the same compared span.
 
 Writes OUT/whatif_replay.json and prints it.
+
+Measured 2026-12-24 (10 ms, 30 min = 180 000 samples, on the shared 2-core machine, load ≈ 16):
+the what-if took 5.8 s of CPU (37.6 s of wall time on that machine); predicted IAE of pi-simc
+3368.8 against 3361.6 measured with the change applied (+0.21 %); the current loop's replay
+gives the recorded IAE within 2e-6.
 """
 
 from __future__ import annotations

@@ -144,7 +144,7 @@ def whatif(reader: Any, run: int, loop: str, sc: Scenario, *, kind: str | None,
     if t.size < 100:
         raise ConfigError(f"{reader.source}: run {run} has only {t.size} samples in its last "
                           f"{minutes:g} min; a what-if needs a few minutes of history")
-    dt = float(np.median(np.diff(t)))
+    dt = round(float(np.median(np.diff(t))), 6)  # the period, to the µs the twin counts in
     if not np.all(np.isfinite(ua)) or not np.all(np.isfinite(sp)):
         raise ConfigError(f"{reader.source}: run {run}: cv_applied or sp is NULL in the last "
                           f"{minutes:g} min (the applied input is unknown there)")
