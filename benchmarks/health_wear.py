@@ -22,6 +22,9 @@ Measured 2026-12-24 on the shared 2-core machine (load average ≈ 16):
   instant: gain 0.35 %, dead time 0.033 s (latest: gain 0.8805 ± 0.0047 for 0.8803, dead time
   4.907 ± 0.013 s for 4.927 s). That run (before the alarms' deadband) also let
   ``health:gain`` return once (at 18711 s, re-raised at 18998 s); the deadband holds it now.
+* wearing again with the deadband, 6 h at a period of 0.05 s (432 000 periods; 955 s wall,
+  194 s CPU): ``health:gain`` raised once, 523 s after the crossing; ``health:dead_time``
+  once, 757 s after; largest error: gain 0.35 %, dead time 0.043 s.
 * healthy, 24 h at a period of 0.1 s (864 000 periods; 2411 s wall, 306 s CPU): 0 health
   alarms; largest error: gain 0.26 %, dead time 0.017 s.
 """
