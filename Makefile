@@ -14,12 +14,23 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-demo: $(STAMP)
+# `make demo` needs the package alone, not the test and lint tools: a fresh clone is set up in
+# a third of the time. Where the full set-up was done, that one is used.
+DEMO_STAMP := $(VENV)/.installed-demo
+$(DEMO_STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e .
+	touch $(DEMO_STAMP)
+
+DEMO_SETUP := $(if $(wildcard $(STAMP)),$(STAMP),$(DEMO_STAMP))
+
+demo: $(DEMO_SETUP)
 	$(VENV)/bin/gluedose reproduce --out gluedose-report
 
 # The long sections of the report computed anew (`gluedose reproduce --full`) and stored in the
 # package (src/gluedose/experiments/stored/reproduce.json) with their date, commit and code hash.
-stored: $(STAMP)
+stored: $(DEMO_SETUP)
 	$(VENV)/bin/gluedose reproduce --full --out gluedose-report-full
 	$(VENV)/bin/gluedose reproduce --store-from gluedose-report-full
 
