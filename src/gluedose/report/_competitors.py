@@ -48,6 +48,7 @@ def plot_convergence(result: TuneResult) -> Figure:
 
 _BENCH_COLUMNS = (
     ("iae", "IAE", ".1f"),
+    ("iae_to_floor", "IAE / floor", ".3f"),
     ("overshoot_pct", "overshoot %", ".2f"),
     ("tv_u", "TV(u)", ".3g"),
     ("saturation_fraction", "on limit", ".3f"),
@@ -71,7 +72,9 @@ def _row(doc: Mapping[str, Any], name: str, kind: str) -> str:
     if "skipped" in b:
         return (f"<tr><td>{esc(kind)}</td><td colspan='{span}' style='text-align:left'>"
                 f"designs from it; {esc(b['skipped'])}</td></tr>")
-    cells = [num(doc, f"{base}.benchmark.{kind}.{k}", f) for k, _, f in _BENCH_COLUMNS]
+    # a column a stored study predates (the floor ratio) shows "—" instead of failing
+    cells = [num(doc, f"{base}.benchmark.{kind}.{k}", f) if k in b else "—"
+             for k, _, f in _BENCH_COLUMNS]
     if r is None:
         cells += ["(baseline: not studied)"] + [""] * (len(_ROB_COLUMNS) - 1)
     elif "skipped" in r or "refused" in r:
