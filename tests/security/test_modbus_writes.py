@@ -103,7 +103,8 @@ def test_the_runtime_writes_only_the_output_registers_of_its_tag_map(tmp_path, p
 
 
 def test_the_runtime_package_serves_no_modbus():
-    """Only the twin (a test PLC, ``gluedose twin``) imports a Modbus server."""
+    """Only the twins (test PLCs, ``gluedose twin``: a loop's and the line's) import a Modbus
+    server."""
     folder = Path(gluedose.runtime.__file__).parent
     servers = []
     for path in sorted(folder.glob("*.py")):
@@ -112,7 +113,7 @@ def test_the_runtime_package_serves_no_modbus():
                      [a.name for a in n.names] if isinstance(n, ast.Import) else [])
             if any(m.startswith("pymodbus.server") for m in names):
                 servers.append(path.name)
-    assert servers == ["_twin_server.py"]
+    assert servers == ["_line_modbus.py", "_twin_server.py"]
 
 
 def test_a_modbus_run_listens_on_no_port(tmp_path, procs):

@@ -56,6 +56,9 @@ log = logging.getLogger(__name__)
 __all__ = ["CommandInbox", "LoopRun", "run", "run_async"]
 
 SAFE_RETRY_S = 1.0  # [s] the safe output is retried this long at stop
+#: [s] each attempt of the safe output at stop gets at least this long (the period's own bound,
+#: 0.6 × a fast twin's wall period, is far shorter than a busy machine's reply)
+SAFE_ATTEMPT_S = 0.2
 METRIC_FIELDS = ("iae", "ise", "itae", "tv_u", "saturation_fraction", "late_error", "verdict")
 
 
@@ -261,9 +264,10 @@ async def _run_started(s: RunSettings, stop: asyncio.Event, inbox: CommandInbox,
         tol = s.loop.readback_tolerance
         while True:
             attempts += 1
-            wrote = await link.write(u)
+            bound = max(s.io_timeout, min(SAFE_ATTEMPT_S, max(end - aloop.time(), 0.01)))
+            wrote = await link.write(u, timeout=bound)
             if wrote:
-                _, sample = await link.read()
+                _, sample = await link.read(timeout=bound)
                 rb = None if sample is None else sample.readback
                 confirmed = None if rb is None else abs(rb - u) <= max(tol, 1e-9)
                 if confirmed is not False:
